@@ -1,0 +1,5 @@
+import sys
+
+from genhoi_core.cli import main
+
+sys.exit(main())
