@@ -27,7 +27,6 @@ def test_unknown_encoder_names_valid_options():
         make_text_encoder("bert")
 
 
-@pytest.mark.slow
 def test_minilm_embeds_offline_and_separates_actions():
     encoder = make_text_encoder("minilm")
     emb = encoder.encode(["lift the box", "lift the box up", "push the table forward"])

@@ -1,0 +1,48 @@
+"""``genhoi data``: build the procedural dataset and render sequences."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+
+def add_parser(subparsers) -> None:
+    parser = subparsers.add_parser("data", help="build synthetic HOI datasets and render sequences")
+    commands = parser.add_subparsers(dest="data_command", metavar="SUBCOMMAND", required=True)
+    build = commands.add_parser(
+        "build", help="generate a deterministic procedural HOI dataset",
+        description="Generate NUM 120-frame, 30 fps HOI sequences of SPLIT with the procedural generator, "
+                    "in parallel, deterministically for SEED, into OUT (format: docs/data.md).")
+    build.add_argument("--out", required=True, metavar="DIR", help="output directory")
+    build.add_argument("--num", type=int, required=True, help="number of sequences")
+    build.add_argument("--seed", type=int, default=0, help="dataset seed (default 0)")
+    build.add_argument("--split", choices=("seen", "unseen", "cross_dataset"), default="seen",
+                       help="object split (default seen)")
+    build.add_argument("--workers", type=int, default=None, help="processes (default: all cores)")
+    build.set_defaults(func=_build)
+    show = commands.add_parser("show", help="render a sequence (.npz) to an animated GIF",
+                               description="Render body and object of a sequence file to a GIF.")
+    show.add_argument("file", help="sequence .npz (genhoi format)")
+    show.add_argument("--out", required=True, help="output .gif path")
+    show.add_argument("--stride", type=int, default=2, help="render every STRIDE-th frame (default 2)")
+    show.set_defaults(func=_show)
+
+
+def _build(args) -> int:
+    from genhoi_core.data.build import build_dataset
+
+    manifest = build_dataset(args.out, num=args.num, seed=args.seed, split=args.split, workers=args.workers)
+    rate = manifest["num_sequences"] / max(manifest["build_seconds"], 1e-9)
+    print(json.dumps(manifest, indent=2))
+    print(f"{manifest['num_sequences']} sequences in {manifest['build_seconds']:.1f} s "
+          f"({rate:.1f} seq/s, {manifest['workers']} workers)")
+    return 0
+
+
+def _show(args) -> int:
+    from genhoi_core.export.render import render_gif
+    from genhoi_core.sequence import HOISequence
+
+    path = render_gif(HOISequence.load_npz(args.file), Path(args.out), stride=args.stride)
+    print(path)
+    return 0

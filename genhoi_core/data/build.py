@@ -1,0 +1,78 @@
+"""``genhoi data build``: generate a deterministic dataset in parallel."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import multiprocessing as mp
+import os
+import time
+from pathlib import Path
+
+from tqdm import tqdm
+
+from genhoi_core.data.store import DATASET_FORMAT_VERSION, SHARD_SIZE, write_object, write_shard
+from genhoi_core.errors import FileFormatError
+
+
+def sequence_seed(dataset_seed: int, index: int, split: str) -> int:
+    """Per-sequence seed: independent of the worker count and of the other splits."""
+    digest = hashlib.sha256(f"genhoi/{split}/{dataset_seed}/{index}".encode()).digest()
+    return int.from_bytes(digest[:4], "little")
+
+
+def _generate(args):
+    seed, split = args
+    from genhoi_core.data.generator import generate_sequence
+
+    return generate_sequence(seed, split=split)
+
+
+def build_dataset(out_dir: str | os.PathLike, *, num: int, seed: int = 0, split: str = "seen",
+                  workers: int | None = None, progress: bool = True) -> dict:
+    """Write ``num`` sequences of ``split`` to ``out_dir``; returns the manifest."""
+    assert num >= 1, f"num must be >= 1, got {num}"
+    out = Path(out_dir)
+    try:
+        (out / "objects").mkdir(parents=True, exist_ok=True)
+        probe = out / ".write_test"
+        probe.write_text("")
+        probe.unlink()
+    except OSError as err:
+        raise FileFormatError(f"cannot write the dataset to {out}: {err.strerror or err}") from None
+    workers = workers or min(os.cpu_count() or 1, 8)
+    jobs = [(sequence_seed(seed, i, split), split) for i in range(num)]
+    start = time.perf_counter()
+    records, shard, shard_index = [], [], 0
+    context = mp.get_context("fork") if workers > 1 else None
+    pool = context.Pool(workers) if context else None
+    try:
+        results = pool.imap(_generate, jobs, chunksize=8) if pool else map(_generate, jobs)
+        for (job_seed, _), seq in tqdm(zip(jobs, results), total=num, desc=f"build {split}",
+                                       disable=not progress, unit="seq"):
+            meta = seq.metadata
+            write_object(out / "objects", meta["object_name"], seq.object_mesh)
+            records.append({"shard": shard_index, "row": len(shard), "texts": list(meta["texts"]),
+                            "interaction": meta["interaction"], "object_name": meta["object_name"],
+                            "category": meta["category"], "split": split, "seed": job_seed,
+                            "object_mesh_uri": seq.object_mesh_uri})
+            shard.append(seq)
+            if len(shard) == SHARD_SIZE:
+                write_shard(out / f"shard_{shard_index:05d}.npz", shard)
+                shard, shard_index = [], shard_index + 1
+    finally:
+        if pool:
+            pool.close()
+            pool.join()
+    if shard:
+        write_shard(out / f"shard_{shard_index:05d}.npz", shard)
+        shard_index += 1
+    elapsed = time.perf_counter() - start
+    with open(out / "index.jsonl", "w") as stream:
+        for record in records:
+            stream.write(json.dumps(record) + "\n")
+    manifest = {"format_version": DATASET_FORMAT_VERSION, "num_sequences": num, "seed": seed, "split": split,
+                "num_shards": shard_index, "shard_size": SHARD_SIZE, "fps": 30.0, "frames": 120,
+                "build_seconds": round(elapsed, 2), "workers": workers}
+    (out / "manifest.json").write_text(json.dumps(manifest, indent=2))
+    return manifest

@@ -1,0 +1,219 @@
+"""Torch datasets over a built HOI dataset, for both stages.
+
+* :class:`ContactDMDataset` yields 120-frame windows for stage 2: normalised
+  features, keyframe indices, object BPS, text embedding, and the keyframe
+  point sets of the Contact-Aware Encoder (500 FPS object points + 1000 human
+  points, one-hot labelled).
+* :class:`AnchorFrameDataset` is the single-frame (3D HOI) view for stage 1:
+  frames sampled at 10 fps, each with the human surface points in the frame's
+  canonical pose frame, the object template keypoints and the object pose.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+from torch.utils.data import Dataset
+
+from genhoi_core import representation as rep
+from genhoi_core import rotations, skeleton
+from genhoi_core.body import BodySurface
+from genhoi_core.data.store import HOIStore
+from genhoi_core.geometry.bps import bps_encode, make_basis
+from genhoi_core.geometry.pointops import knn
+
+CA_OBJECT_POINTS = 500  # M_o: farthest object points per keyframe (paper Sec. 3.3)
+CA_HUMAN_POINTS = 1000  # M_h: human points nearest the object per keyframe
+ANCHOR_KEYPOINTS = 1500  # canonical object keypoints moved by AnchorNet's offsets
+ANCHOR_FRAME_STRIDE = 3  # 30 fps / 3 = the 10 fps single-frame view
+POINT_SAMPLINGS = ("knn", "uniform")
+
+
+@dataclass
+class ObjectGeometry:
+    """Per-object tensors in the object's canonical frame (metres)."""
+
+    ca_points: torch.Tensor  # (500, 3) FPS points
+    keypoints: torch.Tensor  # (1500, 3) FPS template keypoints
+    bps: torch.Tensor  # (1024, 3) basis-point vectors
+
+
+class ObjectGeometryCache:
+    def __init__(self, *, seed: int = 0):
+        self._seed = seed
+        self._basis = make_basis(1024, seed=0)
+        self._cache: dict[str, ObjectGeometry] = {}
+
+    def get(self, mesh) -> ObjectGeometry:
+        key = mesh.sha256
+        if key not in self._cache:
+            keypoints = torch.as_tensor(mesh.farthest_points(ANCHOR_KEYPOINTS, seed=self._seed), dtype=torch.float32)
+            ca = keypoints[:CA_OBJECT_POINTS]  # an FPS prefix is itself an FPS sample
+            dense = torch.as_tensor(mesh.sample_surface(4096, seed=self._seed), dtype=torch.float32)
+            bps = torch.as_tensor(bps_encode(dense[None], self._basis)[0], dtype=torch.float32)
+            self._cache[key] = ObjectGeometry(ca_points=ca, keypoints=keypoints, bps=bps)
+        return self._cache[key]
+
+
+def contact_point_set(human_points: torch.Tensor, object_points: torch.Tensor, *,
+                      num_human: int = CA_HUMAN_POINTS, sampling: str = "knn",
+                      generator: torch.Generator | None = None) -> torch.Tensor:
+    """Build the Contact-Aware Encoder input for a batch of keyframes.
+
+    Args:
+        human_points: (B, N_h, 3) posed human surface points.
+        object_points: (B, M_o, 3) posed FPS object points.
+        sampling: "knn" keeps the ``num_human`` human points nearest the object
+            (the paper's choice); "uniform" keeps a random subset (its ablation).
+
+    Returns:
+        (B, M_o + num_human, 4): xyz plus a channel that is 1 for human points
+        and 0 for object points (the paper's one-hot human/object flag).
+    """
+    assert sampling in POINT_SAMPLINGS, f"sampling must be one of {POINT_SAMPLINGS}, got {sampling!r}"
+    batch = human_points.shape[0]
+    if sampling == "knn":
+        dist2, _ = knn(human_points, object_points, 1)  # distance of each human point to the object
+        idx = dist2[..., 0].topk(num_human, dim=1, largest=False).indices
+    else:
+        idx = torch.stack([torch.randperm(human_points.shape[1], generator=generator)[:num_human]
+                           for _ in range(batch)]).to(human_points.device)
+    chosen = torch.gather(human_points, 1, idx[..., None].expand(-1, -1, 3))
+    flag_h = torch.ones(*chosen.shape[:2], 1, dtype=chosen.dtype, device=chosen.device)
+    flag_o = torch.zeros(*object_points.shape[:2], 1, dtype=chosen.dtype, device=chosen.device)
+    return torch.cat([torch.cat([object_points, flag_o], -1), torch.cat([chosen, flag_h], -1)], dim=1)
+
+
+def _posed_surface(surface: BodySurface, seq) -> np.ndarray:
+    return surface.pose_sequence(seq)
+
+
+class _SequenceCache:
+    """Shared per-sequence derived data: canonical frame, features, body surface."""
+
+    def __init__(self, store: HOIStore, indices):
+        self.store = store
+        self.indices = list(indices)
+        self.sequences = [store.sequence(i) for i in self.indices]
+        self.frames = [rep.CanonicalFrame.of_sequence(s) for s in self.sequences]
+        self._surfaces: dict[bytes, BodySurface] = {}
+
+    def surface(self, seq) -> BodySurface:
+        key = seq.rest_offsets.tobytes()
+        if key not in self._surfaces:
+            self._surfaces[key] = BodySurface(offsets=seq.rest_offsets.astype(np.float64))
+        return self._surfaces[key]
+
+
+class ContactDMDataset(Dataset):
+    """Stage-2 windows. Call :meth:`fit_normalizer` (or pass one) before use."""
+
+    def __init__(self, store: HOIStore, *, text_embeddings: dict[str, torch.Tensor], num_keyframes: int = 5,
+                 point_sampling: str = "knn", normalizer: rep.FeatureNormalizer | None = None,
+                 indices=None, with_contact_points: bool = True, seed: int = 0):
+        assert point_sampling in POINT_SAMPLINGS, \
+            f"point_sampling must be one of {POINT_SAMPLINGS}, got {point_sampling!r}"
+        self.cache = _SequenceCache(store, range(len(store)) if indices is None else indices)
+        self.text_embeddings = text_embeddings
+        self.keyframes = torch.as_tensor(rep.keyframe_indices(rep.WINDOW_FRAMES, num_keyframes))
+        self.features = torch.stack([torch.as_tensor(rep.sequence_to_features(s, f))
+                                     for s, f in zip(self.cache.sequences, self.cache.frames)])
+        self.normalizer = normalizer or rep.FeatureNormalizer.fit(self.features)
+        self.geometry = ObjectGeometryCache(seed=seed)
+        self.point_sampling = point_sampling
+        self.with_contact_points = with_contact_points
+        self._rng = torch.Generator().manual_seed(seed)
+        self._contact_points = self._precompute_contact_points() if with_contact_points else None
+
+    def _precompute_contact_points(self) -> torch.Tensor:
+        out = []
+        for seq, frame in zip(self.cache.sequences, self.cache.frames):
+            out.append(self.keyframe_contact_points(seq, frame, self.keyframes.numpy()).half())
+        return torch.stack(out)
+
+    def keyframe_contact_points(self, seq, frame: rep.CanonicalFrame, keyframes) -> torch.Tensor:
+        """(K, 1500, 4) contact-encoder input at ``keyframes``, canonical frame."""
+        human = _posed_surface(self.cache.surface(seq), seq.sliced(0, seq.num_frames))[keyframes]
+        human = torch.as_tensor(frame.to_canonical_points(human), dtype=torch.float32)
+        geom = self.geometry.get(seq.object_mesh)
+        obj_world = seq.object_points_world(geom.ca_points.numpy())[keyframes]
+        obj = torch.as_tensor(frame.to_canonical_points(obj_world), dtype=torch.float32)
+        return contact_point_set(human, obj, sampling=self.point_sampling, generator=self._rng)
+
+    def __len__(self) -> int:
+        return len(self.cache.sequences)
+
+    def __getitem__(self, i: int) -> dict[str, torch.Tensor]:
+        seq = self.cache.sequences[i]
+        texts = seq.metadata["texts"]
+        text = texts[int(torch.randint(len(texts), (1,), generator=self._rng))]
+        item = {
+            "x0": self.normalizer.normalize(self.features[i]),
+            "keyframes": self.keyframes,
+            "bps": self.geometry.get(seq.object_mesh).bps.reshape(-1),
+            "text_emb": self.text_embeddings[text],
+        }
+        if self._contact_points is not None:
+            item["contact_points"] = self._contact_points[i].float()
+        return item
+
+
+class AnchorFrameDataset(Dataset):
+    """Stage-1 single frames at 10 fps, each expressed in its own pose frame.
+
+    The pose frame puts that frame's pelvis above the origin facing +x, so the
+    network learns where the object is relative to the body, not the room.
+    """
+
+    def __init__(self, store: HOIStore, *, text_embeddings: dict[str, torch.Tensor], indices=None,
+                 frame_stride: int = ANCHOR_FRAME_STRIDE, contact_only: bool = False, seed: int = 0):
+        self.cache = _SequenceCache(store, range(len(store)) if indices is None else indices)
+        self.text_embeddings = text_embeddings
+        self.geometry = ObjectGeometryCache(seed=seed)
+        self._rng = torch.Generator().manual_seed(seed)
+        self.samples = []  # (sequence position, frame)
+        self._global_rot = []
+        for s_i, seq in enumerate(self.cache.sequences):
+            local = rotations.rot6d_to_matrix(seq.local_rot6d.astype(np.float64))
+            _, global_rot = skeleton.forward_kinematics(seq.root_pos.astype(np.float64), local,
+                                                        seq.rest_offsets.astype(np.float64))
+            self._global_rot.append(global_rot)
+            for t in range(0, seq.num_frames, frame_stride):
+                if contact_only and seq.contacts[t, :2].max() < 0.5:
+                    continue
+                self.samples.append((s_i, t))
+
+    def __len__(self) -> int:
+        return len(self.samples)
+
+    def pose_frame(self, s_i: int, t: int) -> rep.CanonicalFrame:
+        seq = self.cache.sequences[s_i]
+        return rep.CanonicalFrame.from_pelvis(seq.root_pos[t].astype(np.float64), self._global_rot[s_i][t, 0])
+
+    def __getitem__(self, i: int) -> dict[str, torch.Tensor]:
+        s_i, t = self.samples[i]
+        seq = self.cache.sequences[s_i]
+        frame = self.pose_frame(s_i, t)
+        human = self.cache.surface(seq).pose(seq.joints[t].astype(np.float64), self._global_rot[s_i][t])
+        geom = self.geometry.get(seq.object_mesh)
+        texts = seq.metadata["texts"]
+        text = texts[int(torch.randint(len(texts), (1,), generator=self._rng))]
+        rot = frame.to_canonical_rotations(seq.object_rot[t])
+        pos = frame.to_canonical_points(seq.object_pos[t])
+        return {
+            "human_points": torch.as_tensor(frame.to_canonical_points(human), dtype=torch.float32),
+            "object_keypoints": geom.keypoints,
+            "object_rot": torch.as_tensor(rot, dtype=torch.float32),
+            "object_pos": torch.as_tensor(pos, dtype=torch.float32),
+            "text_emb": self.text_embeddings[text],
+            "hand_contact": torch.as_tensor(seq.contacts[t, :2]),
+        }
+
+
+def text_embedding_table(texts, encoder) -> dict[str, torch.Tensor]:
+    """Encode every distinct text once (MiniLM on CPU: ~1 ms per text in batches)."""
+    unique = sorted(set(texts))
+    embeddings = encoder.encode(unique)
+    return dict(zip(unique, embeddings))

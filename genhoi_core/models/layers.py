@@ -1,0 +1,51 @@
+"""Small transformer building blocks shared by the networks."""
+
+from __future__ import annotations
+
+import math
+
+import torch
+from torch import nn
+
+
+def sinusoidal_embedding(positions: torch.Tensor, dim: int, *, max_period: float = 10000.0) -> torch.Tensor:
+    """(B,) integer positions -> (B, dim) sin/cos features (Vaswani et al. 2017, Sec. 3.5)."""
+    half = dim // 2
+    freqs = torch.exp(-math.log(max_period) * torch.arange(half, dtype=torch.float32, device=positions.device) / half)
+    angles = positions.float()[:, None] * freqs[None]
+    return torch.cat([torch.sin(angles), torch.cos(angles)], dim=-1)
+
+
+def mlp(in_dim: int, hidden: int, out_dim: int, *, dropout: float = 0.0) -> nn.Sequential:
+    return nn.Sequential(nn.Linear(in_dim, hidden), nn.SiLU(), nn.Dropout(dropout), nn.Linear(hidden, out_dim))
+
+
+class FusionBlock(nn.Module):
+    """Pre-norm self-attention over all tokens, optional cross-attention, feed-forward.
+
+    The cross-attention is the paper's Contact-Aware HOI Attention: queries are
+    the motion tokens, keys/values the K keyframe contact features.
+    """
+
+    def __init__(self, *, dim: int, heads: int, ff_mult: int = 2, dropout: float = 0.1, cross_attention: bool):
+        super().__init__()
+        self.norm_self = nn.LayerNorm(dim)
+        self.self_attn = nn.MultiheadAttention(dim, heads, dropout=dropout, batch_first=True)
+        self.cross_attn = None
+        if cross_attention:
+            self.norm_cross = nn.LayerNorm(dim)
+            self.norm_context = nn.LayerNorm(dim)
+            self.cross_attn = nn.MultiheadAttention(dim, heads, dropout=dropout, batch_first=True)
+        self.norm_ff = nn.LayerNorm(dim)
+        self.ff = mlp(dim, ff_mult * dim, dim, dropout=dropout)
+        self.dropout = nn.Dropout(dropout)
+
+    def forward(self, tokens: torch.Tensor, context: torch.Tensor | None = None) -> torch.Tensor:
+        h = self.norm_self(tokens)
+        tokens = tokens + self.dropout(self.self_attn(h, h, h, need_weights=False)[0])
+        if self.cross_attn is not None:
+            assert context is not None, "this block was built with cross-attention: pass the keyframe features"
+            q = self.norm_cross(tokens)
+            kv = self.norm_context(context)
+            tokens = tokens + self.dropout(self.cross_attn(q, kv, kv, need_weights=False)[0])
+        return tokens + self.dropout(self.ff(self.norm_ff(tokens)))
