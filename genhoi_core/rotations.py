@@ -170,6 +170,48 @@ def slerp_matrix(rot_a, rot_b, weight):
     return rot_a @ axis_angle_to_matrix(rel * weight[..., None])
 
 
+_AXES = np.eye(3)
+_GIMBAL_EPS = 1e-9  # |cos(ry)| below this counts as gimbal lock
+
+
+def matrix_to_euler_xyz(matrix: np.ndarray) -> np.ndarray:
+    """(..., 3, 3) rotation matrices -> (..., 3) intrinsic XYZ angles (rx, ry, rz), radians.
+
+    ``R = Rx(rx) Ry(ry) Rz(rz)``; then ``R[0, 2] = sin(ry)``,
+    ``R[1, 2] = -sin(rx) cos(ry)``, ``R[2, 2] = cos(rx) cos(ry)``,
+    ``R[0, 1] = -cos(ry) sin(rz)``, ``R[0, 0] = cos(ry) cos(rz)``. ``ry`` uses
+    ``atan2(R02, hypot(R00, R01))`` rather than ``asin`` so it stays accurate near
+    +-90 degrees.
+    """
+    m = np.asarray(matrix, dtype=np.float64)
+    if m.shape[-2:] != (3, 3):
+        raise ValueError(f"rotation matrices must have trailing shape (3, 3), got {m.shape}")
+    cos_ry = np.hypot(m[..., 0, 0], m[..., 0, 1])
+    ry = np.arctan2(m[..., 0, 2], cos_ry)
+    rx = np.arctan2(-m[..., 1, 2], m[..., 2, 2])
+    rz = np.arctan2(-m[..., 0, 1], m[..., 0, 0])
+    locked = cos_ry < _GIMBAL_EPS
+    if np.any(locked):
+        # ry = +-90 deg: only rx + -rz is defined; put it all in rx (rz = 0), where
+        # R = [[0, 0, s], [s sa, ca, 0], [-s ca, sa, 0]] with s = sin(ry).
+        rx = np.where(locked, np.arctan2(m[..., 2, 1], m[..., 1, 1]), rx)
+        rz = np.where(locked, 0.0, rz)
+    return np.stack([rx, ry, rz], axis=-1)
+
+
+def euler_xyz_to_matrix(angles: np.ndarray) -> np.ndarray:
+    """(..., 3) intrinsic XYZ angles -> (..., 3, 3), ``Rx(rx) @ Ry(ry) @ Rz(rz)``."""
+    a = np.asarray(angles, dtype=np.float64)
+    if a.shape[-1] != 3:
+        raise ValueError(f"Euler angles must have last dimension 3, got {a.shape}")
+    result = None
+    for k in range(3):
+        axis = np.broadcast_to(_AXES[k], a.shape)
+        rot = axis_angle_to_matrix(np.ascontiguousarray(axis * a[..., k:k + 1]))
+        result = rot if result is None else result @ rot
+    return result
+
+
 def _skew(v):
     zero = torch.zeros_like(v[..., 0])
     x, y, z = v.unbind(-1)

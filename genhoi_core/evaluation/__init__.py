@@ -1,0 +1,1 @@
+"""Evaluation runners: they turn models + held-out data into tables of metrics."""

@@ -1,0 +1,237 @@
+"""Write an HOISequence as an MCAP file of standard ROS 2 messages, without ROS.
+
+The file uses the ``ros2`` MCAP profile: CDR-encoded messages whose schemas are
+the full concatenated ``.msg`` definitions (schema encoding ``ros2msg``), the
+layout rosbag2 writes: the top-level definition, then every dependency once,
+each introduced by a line of 80 ``=`` and a ``MSG: pkg/Type`` line. So
+``ros2 bag play``, ``ros2 bag info``, Foxglove and the ``mcap`` CLI all read it.
+
+Topics (``topic_prefix`` default ``/genhoi``), one message per frame at the
+sequence fps, stamped ``start_time_ns + round(i * 1e9 / fps)`` (header stamp,
+log time and publish time are equal):
+
+==========================  ===================================  ==========================
+topic                       type                                 content
+==========================  ===================================  ==========================
+``<prefix>/joint_states``   sensor_msgs/msg/JointState           ros_layout names/positions
+``<prefix>/object_pose``    geometry_msgs/msg/PoseStamped        object pose, canonical -> world
+``<prefix>/markers``        visualization_msgs/msg/MarkerArray   bones, joints, object mesh
+``<prefix>/text``           std_msgs/msg/String                  the prompt, once, at start
+==========================  ===================================  ==========================
+
+``object_pose`` and the object marker are left out when the sequence has no
+object (``metadata["has_object"] is False``, e.g. a loaded AMASS motion); the
+object marker also needs ``seq.object_mesh``. An MCAP metadata record named
+``genhoi`` carries the text, fps, frame count and joint names.
+
+The message geometry and the dict layout come from :mod:`ros_layout`; this
+module only holds the schemas and the file writing. ``mcap``/``mcap_ros2`` are
+imported when :func:`write_mcap` runs, so importing this module is cheap.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from genhoi_core import rotations, skeleton
+from genhoi_core.errors import FileFormatError, GenHOIError
+from genhoi_core.export import ros_layout
+
+# ---------------------------------------------------------------- .msg definitions
+# ROS 2 Jazzy definitions with comments and blank lines removed (the fields,
+# constants and defaults are verbatim). tests/test_export.py compares them with
+# the .msg files of an installed ROS where one is found.
+
+MSG_DEFINITIONS: dict[str, str] = {
+    "builtin_interfaces/Time": "int32 sec\nuint32 nanosec",
+    "builtin_interfaces/Duration": "int32 sec\nuint32 nanosec",
+    "std_msgs/Header": "builtin_interfaces/Time stamp\nstring frame_id",
+    "std_msgs/String": "string data",
+    "std_msgs/ColorRGBA": "float32 r\nfloat32 g\nfloat32 b\nfloat32 a",
+    "geometry_msgs/Point": "float64 x\nfloat64 y\nfloat64 z",
+    "geometry_msgs/Vector3": "float64 x\nfloat64 y\nfloat64 z",
+    "geometry_msgs/Quaternion": "float64 x 0\nfloat64 y 0\nfloat64 z 0\nfloat64 w 1",
+    "geometry_msgs/Pose": "Point position\nQuaternion orientation",
+    "geometry_msgs/PoseStamped": "std_msgs/Header header\nPose pose",
+    "sensor_msgs/JointState": ("std_msgs/Header header\nstring[] name\nfloat64[] position\n"
+                               "float64[] velocity\nfloat64[] effort"),
+    "sensor_msgs/CompressedImage": "std_msgs/Header header\nstring format\nuint8[] data",
+    "visualization_msgs/UVCoordinate": "float32 u\nfloat32 v",
+    "visualization_msgs/MeshFile": "string filename\nuint8[] data",
+    "visualization_msgs/Marker": "\n".join([
+        "int32 ARROW=0", "int32 CUBE=1", "int32 SPHERE=2", "int32 CYLINDER=3", "int32 LINE_STRIP=4",
+        "int32 LINE_LIST=5", "int32 CUBE_LIST=6", "int32 SPHERE_LIST=7", "int32 POINTS=8",
+        "int32 TEXT_VIEW_FACING=9", "int32 MESH_RESOURCE=10", "int32 TRIANGLE_LIST=11", "int32 ARROW_STRIP=12",
+        "int32 ADD=0", "int32 MODIFY=0", "int32 DELETE=2", "int32 DELETEALL=3",
+        "std_msgs/Header header", "string ns", "int32 id", "int32 type", "int32 action",
+        "geometry_msgs/Pose pose", "geometry_msgs/Vector3 scale", "std_msgs/ColorRGBA color",
+        "builtin_interfaces/Duration lifetime", "bool frame_locked", "geometry_msgs/Point[] points",
+        "std_msgs/ColorRGBA[] colors", "string texture_resource", "sensor_msgs/CompressedImage texture",
+        "UVCoordinate[] uv_coordinates", "string text", "string mesh_resource", "MeshFile mesh_file",
+        "bool mesh_use_embedded_materials",
+    ]),
+    "visualization_msgs/MarkerArray": "Marker[] markers",
+}
+
+_PRIMITIVES = {"bool", "byte", "char", "float32", "float64", "int8", "uint8", "int16", "uint16", "int32",
+               "uint32", "int64", "uint64", "string", "wstring"}
+_SEPARATOR = "=" * 80
+
+
+def _field_types(package: str, definition: str) -> list[str]:
+    """Fully qualified ``pkg/Type`` names of the non-primitive fields, in order."""
+    out = []
+    for line in definition.splitlines():
+        tokens = line.split()
+        if not tokens or "=" in tokens[0] or (len(tokens) > 1 and "=" in tokens[1]):
+            continue  # constants ("int32 ADD=0") never have complex types
+        base = re.sub(r"\[.*\]$", "", tokens[0])  # "Point[]", "Point[<=3]", "Point[4]"
+        base = re.sub(r"<=\d+$", "", base)  # bounded strings "string<=10"
+        if base in _PRIMITIVES:
+            continue
+        out.append(base if "/" in base else f"{package}/{base}")
+    return out
+
+
+def concatenated_definition(type_name: str) -> str:
+    """The ``ros2msg`` schema text of ``type_name`` (``pkg/Type`` or ``pkg/msg/Type``).
+
+    The top-level definition first, then each dependency once in depth-first
+    order, each after an 80-``=`` line and ``MSG: pkg/Type``.
+    """
+    short = _short_name(type_name)
+    if short not in MSG_DEFINITIONS:
+        raise GenHOIError(f"no message definition for {type_name}; known: {', '.join(sorted(MSG_DEFINITIONS))}")
+    order: list[str] = []
+
+    def visit(name: str) -> None:
+        for dep in _field_types(name.split("/")[0], MSG_DEFINITIONS[name]):
+            if dep not in MSG_DEFINITIONS:
+                raise GenHOIError(f"{name} needs {dep}, which has no definition here")
+            if dep not in order and dep != short:
+                order.append(dep)
+                visit(dep)
+
+    visit(short)
+    parts = [MSG_DEFINITIONS[short]]
+    for dep in order:
+        parts += [_SEPARATOR, f"MSG: {dep}", MSG_DEFINITIONS[dep]]
+    return "\n".join(parts) + "\n"
+
+
+def _short_name(type_name: str) -> str:
+    parts = type_name.split("/")
+    if len(parts) == 3 and parts[1] == "msg":
+        return f"{parts[0]}/{parts[2]}"
+    return type_name
+
+
+JOINT_STATE_TYPE = "sensor_msgs/msg/JointState"
+POSE_STAMPED_TYPE = "geometry_msgs/msg/PoseStamped"
+MARKER_ARRAY_TYPE = "visualization_msgs/msg/MarkerArray"
+STRING_TYPE = "std_msgs/msg/String"
+
+_TOPIC_RE = re.compile(r"^(/[A-Za-z_][A-Za-z0-9_]*)+$")
+_FRAME_RE = re.compile(r"^[A-Za-z_][A-Za-z0-9_/]*$")
+
+
+def topic_names(topic_prefix: str = "/genhoi") -> dict[str, str]:
+    """``{"joint_states": "/genhoi/joint_states", ...}`` for a prefix (validated)."""
+    if not isinstance(topic_prefix, str) or not _TOPIC_RE.match(topic_prefix):
+        raise GenHOIError(f"topic_prefix must be an absolute ROS name like '/genhoi', got {topic_prefix!r}")
+    return {key: f"{topic_prefix}/{key}" for key in ("joint_states", "object_pose", "markers", "text")}
+
+
+def write_mcap(seq, path: str | os.PathLike, *, frame_id: str = "world", topic_prefix: str = "/genhoi",
+               start_time_ns: int = 0, max_object_faces: int = ros_layout.DEFAULT_MARKER_MAX_FACES,
+               compression: str = "zstd") -> Path:
+    """Write ``seq`` to ``path`` (an ``.mcap`` file); returns the path.
+
+    Args:
+        frame_id: the fixed frame of poses and markers (the URDF's root link is
+            ``world`` too). No leading ``/`` (tf2 rejects it).
+        topic_prefix: absolute ROS namespace of the four topics.
+        start_time_ns: time of frame 0, nanoseconds (0 = bag time starts at 0 s;
+            pass ``time.time_ns()`` for wall-clock stamps).
+        max_object_faces: the object TRIANGLE_LIST is decimated to this many faces
+            (it is re-sent every frame; 2000 faces is ~150 kB per frame).
+        compression: ``"zstd"``, ``"lz4"`` or ``"none"`` chunk compression.
+
+    The file is written to a temporary name in the same folder and renamed, so a
+    failure never leaves a truncated bag at ``path``.
+    """
+    from mcap.writer import CompressionType
+    from mcap_ros2.writer import Writer
+
+    topics = topic_names(topic_prefix)
+    if not isinstance(frame_id, str) or not _FRAME_RE.match(frame_id):
+        raise GenHOIError(f"frame_id must be a non-empty ROS frame name without a leading '/', got {frame_id!r}")
+    if isinstance(start_time_ns, bool) or not isinstance(start_time_ns, (int, np.integer)) or start_time_ns < 0:
+        raise GenHOIError(f"start_time_ns must be a non-negative int, got {start_time_ns!r}")
+    try:
+        compression_type = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4,
+                            "none": CompressionType.NONE}[compression]
+    except KeyError:
+        raise GenHOIError(f"compression must be 'zstd', 'lz4' or 'none', got {compression!r}") from None
+    path = Path(path)
+    if path.is_dir():
+        raise FileFormatError(f"{path} is a directory; give an .mcap file path")
+    has_object = seq.metadata.get("has_object", True) is not False
+    triangles = None
+    if has_object and seq.object_mesh is not None:
+        triangles = ros_layout.object_marker_triangles(seq.object_mesh, max_object_faces)
+    positions = ros_layout.joint_state_positions(seq)
+    quats = rotations.matrix_to_quat_xyzw(np.asarray(seq.object_rot, np.float64))
+
+    folder = path.parent if str(path.parent) else Path(".")
+    try:
+        handle, tmp_name = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=folder)
+    except OSError as err:
+        raise FileFormatError(f"cannot write {path}: {err.strerror or err}") from None
+    try:
+        with os.fdopen(handle, "wb") as stream:
+            writer = Writer(stream, compression=compression_type)
+            schemas = {t: writer.register_msgdef(t, concatenated_definition(t))
+                       for t in (JOINT_STATE_TYPE, POSE_STAMPED_TYPE, MARKER_ARRAY_TYPE, STRING_TYPE)}
+            writer.add_metadata("genhoi", {
+                "text": seq.text, "fps": repr(float(seq.fps)), "num_frames": str(seq.num_frames),
+                "frame_id": frame_id, "start_time_ns": str(int(start_time_ns)),
+                "joint_state_names": json.dumps(ros_layout.joint_state_names()),
+                "skeleton_joint_names": json.dumps(list(skeleton.JOINT_NAMES)),
+                "contact_names": json.dumps(list(skeleton.CONTACT_NAMES)),
+                "has_object": json.dumps(has_object),
+                "object_name": str(getattr(seq.object_mesh, "name", "") or ""),
+                "euler_convention": "intrinsic XYZ: R = Rx(rx) Ry(ry) Rz(rz)",
+            })
+            t0 = int(start_time_ns)
+            writer.write_message(topics["text"], schemas[STRING_TYPE], ros_layout.string_dict(seq.text),
+                                 log_time=t0, publish_time=t0)
+            for i in range(seq.num_frames):
+                t = ros_layout.frame_time_ns(i, seq.fps, t0)
+                writer.write_message(topics["joint_states"], schemas[JOINT_STATE_TYPE],
+                                     ros_layout.joint_state_dict(positions[i], t), log_time=t, publish_time=t,
+                                     sequence=i)
+                if has_object:
+                    pose = {"header": ros_layout.header_dict(t, frame_id),
+                            "pose": ros_layout.pose_dict(seq.object_pos[i], quats[i])}
+                    writer.write_message(topics["object_pose"], schemas[POSE_STAMPED_TYPE], pose,
+                                         log_time=t, publish_time=t, sequence=i)
+                markers = ros_layout.marker_array_dict(seq, i, t, frame_id, object_triangles=triangles)
+                writer.write_message(topics["markers"], schemas[MARKER_ARRAY_TYPE], markers,
+                                     log_time=t, publish_time=t, sequence=i)
+            writer.finish()
+        os.chmod(tmp_name, 0o644)  # mkstemp makes 0600; a bag is meant to be shared
+        os.replace(tmp_name, path)
+    except BaseException:
+        try:
+            os.unlink(tmp_name)
+        except OSError:
+            pass
+        raise
+    return path
