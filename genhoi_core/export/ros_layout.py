@@ -57,6 +57,7 @@ from genhoi_core.errors import SequenceError, SkeletonError
 ROOT_PRISMATIC = ("root_tx", "root_ty", "root_tz")
 ROOT_REVOLUTE = ("root_rx", "root_ry", "root_rz")
 AXIS_SUFFIXES = ("_rx", "_ry", "_rz")
+_AXES = np.eye(3)  # unit x, y, z: the joint axes of each 3-joint chain
 
 
 def joint_state_names() -> list[str]:
