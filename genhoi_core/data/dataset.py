@@ -22,13 +22,14 @@ from genhoi_core import rotations, skeleton
 from genhoi_core.body import BodySurface
 from genhoi_core.data.store import HOIStore
 from genhoi_core.geometry.bps import bps_encode, make_basis
-from genhoi_core.geometry.pointops import knn
+from genhoi_core.geometry.pointops import farthest_point_sample, index_points
 
 CA_OBJECT_POINTS = 500  # M_o: farthest object points per keyframe (paper Sec. 3.3)
 CA_HUMAN_POINTS = 1000  # M_h: human points nearest the object per keyframe
 ANCHOR_KEYPOINTS = 1500  # canonical object keypoints moved by AnchorNet's offsets
 ANCHOR_FRAME_STRIDE = 3  # 30 fps / 3 = the 10 fps single-frame view
 POINT_SAMPLINGS = ("knn", "uniform")
+_KNN_PROBE_POINTS = 128  # object points the KNN selection measures distance to
 
 
 @dataclass
@@ -41,20 +42,42 @@ class ObjectGeometry:
 
 
 class ObjectGeometryCache:
+    """Object keypoints, contact-encoder points and BPS, computed once per mesh.
+
+    :meth:`prefetch` batches the farthest-point sampling of many meshes into one
+    call: FPS is a loop over samples, so batching meshes amortises it.
+    """
+
+    _SURFACE_SAMPLES = 3000  # dense surface points FPS picks the keypoints from
+    _BPS_SAMPLES = 4096  # surface points the BPS distances are measured to
+    _PREFETCH_CHUNK = 256  # meshes per batched FPS call
+
     def __init__(self, *, seed: int = 0):
         self._seed = seed
-        self._basis = make_basis(1024, seed=0)
+        self._basis = torch.as_tensor(make_basis(1024, seed=0), dtype=torch.float32)
         self._cache: dict[str, ObjectGeometry] = {}
 
     def get(self, mesh) -> ObjectGeometry:
-        key = mesh.sha256
-        if key not in self._cache:
-            keypoints = torch.as_tensor(mesh.farthest_points(ANCHOR_KEYPOINTS, seed=self._seed), dtype=torch.float32)
-            ca = keypoints[:CA_OBJECT_POINTS]  # an FPS prefix is itself an FPS sample
-            dense = torch.as_tensor(mesh.sample_surface(4096, seed=self._seed), dtype=torch.float32)
-            bps = torch.as_tensor(bps_encode(dense[None], self._basis)[0], dtype=torch.float32)
-            self._cache[key] = ObjectGeometry(ca_points=ca, keypoints=keypoints, bps=bps)
-        return self._cache[key]
+        if mesh.sha256 not in self._cache:
+            self.prefetch([mesh])
+        return self._cache[mesh.sha256]
+
+    def prefetch(self, meshes) -> None:
+        todo = list({m.sha256: m for m in meshes if m.sha256 not in self._cache}.values())
+        for start in range(0, len(todo), self._PREFETCH_CHUNK):
+            chunk = todo[start:start + self._PREFETCH_CHUNK]
+            dense = torch.stack([torch.as_tensor(m.sample_surface(self._SURFACE_SAMPLES, seed=self._seed),
+                                                 dtype=torch.float32) for m in chunk])
+            idx = farthest_point_sample(dense, ANCHOR_KEYPOINTS)
+            keypoints = index_points(dense, idx)
+            bps_points = torch.stack([torch.as_tensor(m.sample_surface(self._BPS_SAMPLES, seed=self._seed + 1),
+                                                      dtype=torch.float32) for m in chunk])
+            bps = torch.as_tensor(bps_encode(bps_points, self._basis), dtype=torch.float32)
+            for i, mesh in enumerate(chunk):
+                # An FPS prefix is itself an FPS sample, so the 500 contact points
+                # are the first 500 keypoints.
+                self._cache[mesh.sha256] = ObjectGeometry(ca_points=keypoints[i, :CA_OBJECT_POINTS].clone(),
+                                                          keypoints=keypoints[i].clone(), bps=bps[i].clone())
 
 
 def contact_point_set(human_points: torch.Tensor, object_points: torch.Tensor, *,
@@ -75,8 +98,11 @@ def contact_point_set(human_points: torch.Tensor, object_points: torch.Tensor, *
     assert sampling in POINT_SAMPLINGS, f"sampling must be one of {POINT_SAMPLINGS}, got {sampling!r}"
     batch = human_points.shape[0]
     if sampling == "knn":
-        dist2, _ = knn(human_points, object_points, 1)  # distance of each human point to the object
-        idx = dist2[..., 0].topk(num_human, dim=1, largest=False).indices
+        # Distance to the object measured against an FPS prefix of its points: the
+        # prefix covers the surface evenly, and the chosen set barely changes.
+        probe = object_points[:, :_KNN_PROBE_POINTS]
+        nearest = torch.cdist(human_points, probe).amin(dim=-1)
+        idx = nearest.topk(num_human, dim=1, largest=False).indices
     else:
         idx = torch.stack([torch.randperm(human_points.shape[1], generator=generator)[:num_human]
                            for _ in range(batch)]).to(human_points.device)
@@ -84,10 +110,6 @@ def contact_point_set(human_points: torch.Tensor, object_points: torch.Tensor, *
     flag_h = torch.ones(*chosen.shape[:2], 1, dtype=chosen.dtype, device=chosen.device)
     flag_o = torch.zeros(*object_points.shape[:2], 1, dtype=chosen.dtype, device=chosen.device)
     return torch.cat([torch.cat([object_points, flag_o], -1), torch.cat([chosen, flag_h], -1)], dim=1)
-
-
-def _posed_surface(surface: BodySurface, seq) -> np.ndarray:
-    return surface.pose_sequence(seq)
 
 
 class _SequenceCache:
@@ -99,6 +121,13 @@ class _SequenceCache:
         self.sequences = [store.sequence(i) for i in self.indices]
         self.frames = [rep.CanonicalFrame.of_sequence(s) for s in self.sequences]
         self._surfaces: dict[bytes, BodySurface] = {}
+
+    def posed_surface(self, seq, frames) -> np.ndarray:
+        """(len(frames), N, 3) human surface points of ``seq`` at ``frames``, world frame."""
+        local = rotations.rot6d_to_matrix(seq.local_rot6d[frames].astype(np.float64))
+        _, global_rot = skeleton.forward_kinematics(seq.root_pos[frames].astype(np.float64), local,
+                                                    seq.rest_offsets.astype(np.float64))
+        return self.surface(seq).pose(seq.joints[frames].astype(np.float64), global_rot)
 
     def surface(self, seq) -> BodySurface:
         key = seq.rest_offsets.tobytes()
@@ -122,6 +151,7 @@ class ContactDMDataset(Dataset):
                                      for s, f in zip(self.cache.sequences, self.cache.frames)])
         self.normalizer = normalizer or rep.FeatureNormalizer.fit(self.features)
         self.geometry = ObjectGeometryCache(seed=seed)
+        self.geometry.prefetch([s.object_mesh for s in self.cache.sequences])
         self.point_sampling = point_sampling
         self.with_contact_points = with_contact_points
         self._rng = torch.Generator().manual_seed(seed)
@@ -135,7 +165,7 @@ class ContactDMDataset(Dataset):
 
     def keyframe_contact_points(self, seq, frame: rep.CanonicalFrame, keyframes) -> torch.Tensor:
         """(K, 1500, 4) contact-encoder input at ``keyframes``, canonical frame."""
-        human = _posed_surface(self.cache.surface(seq), seq.sliced(0, seq.num_frames))[keyframes]
+        human = self.cache.posed_surface(seq, keyframes)
         human = torch.as_tensor(frame.to_canonical_points(human), dtype=torch.float32)
         geom = self.geometry.get(seq.object_mesh)
         obj_world = seq.object_points_world(geom.ca_points.numpy())[keyframes]
@@ -172,6 +202,7 @@ class AnchorFrameDataset(Dataset):
         self.cache = _SequenceCache(store, range(len(store)) if indices is None else indices)
         self.text_embeddings = text_embeddings
         self.geometry = ObjectGeometryCache(seed=seed)
+        self.geometry.prefetch([s.object_mesh for s in self.cache.sequences])
         self._rng = torch.Generator().manual_seed(seed)
         self.samples = []  # (sequence position, frame)
         self._global_rot = []
