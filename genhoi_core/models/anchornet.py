@@ -136,4 +136,4 @@ class AnchorNet(nn.Module):
         center_loss = ((out["center"] - batch["object_pos"]) ** 2).sum(-1).mean()
         offset_loss = ((out["keypoints"] - target) ** 2).sum(-1).mean()
         total = self.config.center_loss_weight * center_loss + self.config.offset_loss_weight * offset_loss
-        return total, {"center_m2": float(center_loss), "keypoints_m2": float(offset_loss)}
+        return total, {"center_m2": float(center_loss.detach()), "keypoints_m2": float(offset_loss.detach())}
