@@ -1,0 +1,48 @@
+"""Shared pytest setup for genhoi.
+
+ROS graph isolation: every pytest process gets its own DDS domain (derived from
+its pid), discovery limited to this host and the Fast DDS RMW, so parallel test
+runs, other developers' nodes and a live ROS 2 system on the same network never
+see each other's topics. These are set at import time, before any test creates
+an rclpy context (rcl reads them at init).
+"""
+
+from __future__ import annotations
+
+import os
+
+import pytest
+
+ROS_TEST_DOMAIN_ID = 1 + os.getpid() % 100  # 1..100: inside Fast DDS's safe 0..101 range
+os.environ["ROS_DOMAIN_ID"] = str(ROS_TEST_DOMAIN_ID)
+os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+os.environ["RMW_IMPLEMENTATION"] = "rmw_fastrtps_cpp"
+
+
+def import_rclpy():
+    """rclpy, or skip the test with the reason when it cannot be imported.
+
+    On CI (``CI`` set) a missing rclpy is a failure instead: bootstrap installs it.
+    """
+    try:
+        import rclpy
+    except ImportError as err:
+        reason = f"rclpy cannot be imported ({err}); run `make bootstrap` to install the ROS 2 wheels"
+        if os.environ.get("CI"):
+            pytest.fail(reason)
+        pytest.skip(reason)
+    return rclpy
+
+
+@pytest.fixture
+def ros_context():
+    """A private, initialised rclpy Context, shut down after the test."""
+    rclpy = import_rclpy()
+    from rclpy.context import Context
+
+    context = Context()
+    rclpy.init(context=context, domain_id=ROS_TEST_DOMAIN_ID)
+    try:
+        yield context
+    finally:
+        context.try_shutdown()
