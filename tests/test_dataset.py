@@ -1,0 +1,89 @@
+"""Dataset build + torch views on a tiny generated dataset."""
+
+import json
+
+import numpy as np
+import pytest
+import torch
+
+from genhoi_core import representation as rep
+from genhoi_core.data.build import build_dataset
+from genhoi_core.data.dataset import (CA_HUMAN_POINTS, CA_OBJECT_POINTS, AnchorFrameDataset, ContactDMDataset,
+                                      contact_point_set)
+from genhoi_core.data.store import HOIStore
+from genhoi_core.errors import FileFormatError
+
+
+@pytest.fixture(scope="module")
+def store(tmp_path_factory):
+    out = tmp_path_factory.mktemp("ds")
+    build_dataset(out, num=6, seed=7, workers=1, progress=False)
+    return HOIStore(out)
+
+
+@pytest.fixture(scope="module")
+def embeddings(store):
+    gen = torch.Generator().manual_seed(0)
+    return {t: torch.randn(384, generator=gen) for t in store.all_texts()}
+
+
+def test_build_is_deterministic_and_independent_of_workers(store, tmp_path):
+    build_dataset(tmp_path / "again", num=6, seed=7, workers=2, progress=False)
+    again = HOIStore(tmp_path / "again")
+    assert [r.seed for r in again.records] == [r.seed for r in store.records]
+    for i in range(6):
+        a, b = store.sequence(i), again.sequence(i)
+        assert np.array_equal(a.joints, b.joints) and a.text == b.text
+    manifest = json.loads((tmp_path / "again" / "manifest.json").read_text())
+    assert manifest["num_sequences"] == 6 and manifest["format_version"] == 1
+
+
+def test_store_refuses_non_datasets(tmp_path):
+    with pytest.raises(FileFormatError, match="not a genhoi dataset"):
+        HOIStore(tmp_path)
+
+
+def test_unwritable_output_is_a_clear_error(tmp_path):
+    blocker = tmp_path / "file"
+    blocker.write_text("")
+    with pytest.raises(FileFormatError, match="cannot write the dataset"):
+        build_dataset(blocker / "sub", num=1, workers=1, progress=False)
+
+
+def test_contactdm_items(store, embeddings):
+    dataset = ContactDMDataset(store, text_embeddings=embeddings, num_keyframes=5)
+    item = dataset[0]
+    assert item["x0"].shape == (120, rep.FEATURE_DIM)
+    assert item["keyframes"].tolist() == [20, 40, 60, 80, 100]
+    assert item["bps"].shape == (1024 * 3,) and item["text_emb"].shape == (384,)
+    points = item["contact_points"]
+    assert points.shape == (5, CA_OBJECT_POINTS + CA_HUMAN_POINTS, 4)
+    assert torch.all(points[:, :CA_OBJECT_POINTS, 3] == 0) and torch.all(points[:, CA_OBJECT_POINTS:, 3] == 1)
+    # Normalised features: roughly zero mean, unit spread over the dataset.
+    stacked = torch.stack([dataset[i]["x0"][:, rep.HUMAN] for i in range(len(dataset))])
+    assert abs(float(stacked.mean())) < 0.2 and 0.5 < float(stacked.std()) < 1.5
+
+
+def test_knn_keeps_the_human_points_nearest_the_object():
+    gen = torch.Generator().manual_seed(0)
+    human = torch.rand(1, 3000, 3, generator=gen)
+    obj = torch.zeros(1, 500, 3) + torch.tensor([0.0, 0.0, 0.0])
+    chosen = contact_point_set(human, obj, num_human=100)[0, 500:, :3]
+    nearest = human[0][human[0].norm(dim=1).argsort()[:100]]
+    assert torch.allclose(chosen.norm(dim=1).sort().values, nearest.norm(dim=1).sort().values)
+    uniform = contact_point_set(human, obj, num_human=100, sampling="uniform", generator=gen)[0, 500:, :3]
+    assert uniform.norm(dim=1).mean() > chosen.norm(dim=1).mean() + 0.3
+
+
+def test_single_frame_view_samples_10_fps_in_the_pose_frame(store, embeddings):
+    view = AnchorFrameDataset(store, text_embeddings=embeddings)
+    assert len(view) == 6 * 40  # 120 frames at 30 fps -> 40 frames at 10 fps
+    item = view[7]
+    assert item["human_points"].shape == (4096, 3) and item["object_keypoints"].shape == (1500, 3)
+    # Pose frame: the pelvis is above the origin.
+    s_i, t = view.samples[7]
+    frame = view.pose_frame(s_i, t)
+    pelvis = frame.to_canonical_points(store.sequence(s_i).root_pos[t])
+    assert np.allclose(pelvis[:2], 0, atol=1e-5)
+    rot = item["object_rot"].double()
+    assert torch.allclose(rot @ rot.T, torch.eye(3, dtype=torch.float64), atol=1e-5)
