@@ -1,0 +1,17 @@
+"""Procedural 4D HOI data: object library + splits, motion synthesis, interactions, text.
+
+No HOI dataset can be downloaded here, so genhoi trains on sequences this
+package generates (docs/data.md)::
+
+    from genhoi_core.data import generate_sequence, INTERACTIONS
+    seq = generate_sequence(7, interaction="push", split="seen")  # -> HOISequence
+"""
+
+from genhoi_core.data.generator import (GenerationError, foot_sliding, generate_sequence,  # noqa: F401
+                                        physical_checks)
+from genhoi_core.data.interactions import INTERACTIONS  # noqa: F401
+from genhoi_core.data.objects import (SPLITS, LibraryObject, get_object, sample_object,  # noqa: F401
+                                      split_object_names)
+
+__all__ = ["INTERACTIONS", "SPLITS", "GenerationError", "LibraryObject", "foot_sliding", "generate_sequence",
+           "get_object", "physical_checks", "sample_object", "split_object_names"]

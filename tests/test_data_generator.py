@@ -1,0 +1,142 @@
+"""Physical rules of the procedural HOI generator, on a sample covering every interaction."""
+
+import time
+
+import numpy as np
+import pytest
+
+from genhoi_core.data import INTERACTIONS, generate_sequence, physical_checks
+from genhoi_core.data import generator as G
+from genhoi_core.sequence import HOISequence
+
+# (interaction, seed, split): 2 per interaction, unseen and cross-dataset objects included.
+SAMPLE = [(inter, seed, split) for k, inter in enumerate(INTERACTIONS)
+          for seed, split in ((k, "seen"), (100 + k, ("unseen", "seen", "cross_dataset")[k % 3]))]
+FS_THRESHOLD = 0.005  # m/frame, NeMF FS; see docs/data.md (measured ~1e-4 on this generator)
+
+
+@pytest.fixture(scope="module")
+def sample():
+    out = []
+    for inter, seed, split in SAMPLE:
+        seq = generate_sequence(seed, interaction=inter, split=split)
+        out.append((inter, seed, split, seq, physical_checks(seq, frame_stride=2)))
+    return out
+
+
+def test_sample_covers_every_interaction(sample):
+    assert {s[3].metadata["interaction"] for s in sample} == set(INTERACTIONS)
+    for inter, seed, split, seq, _ in sample:
+        assert isinstance(seq, HOISequence) and seq.num_frames == 120 and seq.fps == 30.0
+        assert seq.metadata["interaction"] == inter and seq.metadata["seed"] == seed
+        assert seq.metadata["split"] == split
+        assert seq.object_mesh is not None and seq.object_mesh_uri
+        assert seq.contacts[:, :2].max() == 1.0  # every interaction has hand contact
+
+
+def test_contact_hand_on_the_surface_and_no_penetration(sample):
+    for inter, seed, split, seq, c in sample:
+        assert c["contact_dist_max"] <= 0.04, (inter, seed, c)  # within the 5 cm rule, with margin
+        assert c["contact_dist_min"] >= 0.02, (inter, seed, c)  # the palm is not inside
+        assert c["penetration_max"] < 0.01, (inter, seed, c)  # hand capsule min SDF > -1 cm
+
+
+def test_contact_rule_with_the_mesh_sdf(sample):
+    """The same contact figures from the ObjectMesh SDF (the metrics' SDF), on a few frames."""
+    for inter, seed, split, seq, c in sample[:6]:
+        held = np.nonzero(seq.contacts[:, 0] > 0.5)[0][::10]
+        if len(held) == 0:
+            continue
+        R, p = seq.object_rot[held].astype(np.float64), seq.object_pos[held].astype(np.float64)
+        local = np.einsum("tji,tj->ti", R, seq.joints[held, 22].astype(np.float64) - p)
+        d = np.asarray(seq.object_mesh.signed_distance(local))
+        assert np.all((d > 0.02) & (d < 0.045)), (inter, seed, d)
+
+
+def test_object_rests_on_the_floor_when_not_held(sample):
+    for inter, seed, split, seq, c in sample:
+        assert c["float_max"] < 0.01, (inter, seed, c)
+        assert c["slide_max"] < 1e-4, (inter, seed, c)
+
+
+def test_feet_planted_and_gait(sample):
+    walking = 0
+    for inter, seed, split, seq, c in sample:
+        assert c["foot_sliding"] < FS_THRESHOLD, (inter, seed, c)
+        feet = seq.contacts[:, 2:]
+        assert feet.max(axis=1).min() == 1.0  # never both feet in the air (walking, no running)
+        # a planted foot does not move
+        for k, (ankle, toe) in enumerate(((7, 10), (8, 11))):
+            planted = (feet[1:, k] > 0.5) & (feet[:-1, k] > 0.5)
+            toe_step = np.linalg.norm(np.diff(seq.joints[:, toe, :2], axis=0), axis=-1)
+            assert toe_step[planted].max(initial=0.0) < 0.003, (inter, seed)
+        if (feet < 0.5).any():
+            walking += 1
+            swing_l, swing_r = feet[:, 0] < 0.5, feet[:, 1] < 0.5
+            assert swing_l.any() and swing_r.any()  # alternating stance/swing
+            assert seq.joints[swing_l, 7, 2].max() > 0.1  # the swing foot lifts
+    assert walking >= 4
+
+
+def test_joints_agree_with_rotations(sample):
+    from genhoi_core import skeleton as sk
+
+    for *_, seq, _ in sample[:4]:
+        joints, _ = sk.forward_kinematics(seq.root_pos.astype(np.float64),
+                                          seq.local_rot_matrices().astype(np.float64),
+                                          seq.rest_offsets.astype(np.float64))
+        assert np.abs(joints - seq.joints).max() < 1e-4
+        # bone lengths are those of the body shape in every frame
+        bones = np.linalg.norm(seq.joints[:, 1:] - seq.joints[:, list(sk.PARENTS[1:])], axis=-1)
+        assert np.allclose(bones, np.linalg.norm(seq.rest_offsets[1:], axis=-1), atol=1e-4)
+
+
+def test_reproducible_by_seed():
+    a = generate_sequence(42, interaction="push")
+    b = generate_sequence(42, interaction="push")
+    for name in ("joints", "local_rot6d", "root_pos", "object_pos", "object_rot", "contacts"):
+        assert np.array_equal(getattr(a, name), getattr(b, name)), name
+    assert a.metadata == b.metadata and a.text == b.text
+    c = generate_sequence(43, interaction="push")
+    assert not np.array_equal(a.joints, c.joints)
+
+
+def test_texts_and_metadata():
+    obj = "box_05"
+    texts = {}
+    for inter in ("lift_put_down", "lift_carry", "push", "pull", "rotate"):
+        seq = generate_sequence(3, interaction=inter, obj=obj)
+        md = seq.metadata
+        assert len(md["texts"]) >= 3 and seq.text == md["texts"][0]
+        assert len(set(md["texts"])) == len(md["texts"])
+        assert md["object_name"] == obj and md["category"] == "box" and md["split"] == "seen"
+        assert any(n in seq.text for n in ("box", "crate"))
+        texts[inter] = set(md["texts"])
+    names = list(texts)
+    for i, a in enumerate(names):
+        for b in names[i + 1:]:
+            assert not texts[a] & texts[b], (a, b)
+    seq = generate_sequence(4, interaction="pick_place", obj="ball_02")
+    side = seq.metadata["params"]["hand"]
+    assert f"{side} hand" in seq.text
+
+
+def test_bad_arguments():
+    from genhoi_core.errors import GenHOIError
+
+    with pytest.raises(GenHOIError, match="unknown interaction"):
+        generate_sequence(0, interaction="juggle")
+    with pytest.raises(GenHOIError, match="unknown split"):
+        generate_sequence(0, split="train")
+    with pytest.raises(GenHOIError, match="seed"):
+        generate_sequence(-1)
+
+
+def test_generation_speed():
+    generate_sequence(0)  # warm caches/imports
+    start = time.perf_counter()
+    n = 10
+    for s in range(n):
+        generate_sequence(1000 + s)
+    per_seq = (time.perf_counter() - start) / n
+    assert per_seq < 0.5, per_seq  # generous for a loaded CI box; measured ~0.05 s (docs/data.md)
