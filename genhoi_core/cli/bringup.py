@@ -1,0 +1,31 @@
+"""``genhoi bringup``: the ROS 2 generator + replay nodes in one process, without ``launch``.
+
+rclpy and genhoi_ros are imported only when the subcommand runs, so the rest of
+the CLI (and genhoi_core) never needs ROS.
+"""
+
+from __future__ import annotations
+
+
+def add_parser(subparsers) -> None:
+    parser = subparsers.add_parser(
+        "bringup", help="run the ROS 2 generator and replay nodes (no launch needed)",
+        description="Run the genhoi ROS 2 nodes (generator + replay) in one process with a ros2 params YAML, "
+                    "until SIGINT/SIGTERM; exits 0 after a clean shutdown. See docs/ros.md.")
+    parser.add_argument("--params", metavar="YAML", default=None,
+                        help="ros2 params file (generator: / replay: ros__parameters); "
+                             "default: the installed config/genhoi.yaml")
+    parser.add_argument("--record", metavar="OUT.mcap", default=None,
+                        help="write each generated trajectory as OUT_001.mcap, OUT_002.mcap, ... "
+                             "(standard ROS 2 messages)")
+    parser.set_defaults(func=_run)
+
+
+def _run(args) -> int:
+    try:
+        from genhoi_ros.bringup import run
+    except ImportError as err:
+        from genhoi_core.errors import GenHOIError
+
+        raise GenHOIError(f"genhoi bringup needs rclpy and genhoi_msgs ({err}); run `make bootstrap`") from None
+    return run(args.params, record=args.record)

@@ -1,0 +1,269 @@
+"""The ``generator`` node: text + object mesh -> HOITrajectory, as an action and as topics.
+
+Interface (``~`` = ``/generator``; see docs/ros.md for the full table):
+
+* action ``~/generate`` (genhoi_msgs/action/GenerateHOI): feedback per stage and
+  denoising step; cancel stops at the next step (result CANCELLED).
+* subscriptions ``~/object_mesh`` (shape_msgs/Mesh, reliable + transient-local)
+  and ``~/command`` (std_msgs/String): a command generates with the last mesh
+  received, else the file of parameter ``mesh_uri``.
+* publishers ``~/trajectory`` (HOITrajectory) and ``~/trajectory_mesh``
+  (shape_msgs/Mesh, the canonical mesh the object pose refers to), both
+  reliable + transient-local depth 1; then, at parameter ``fps``,
+  ``~/joint_states``, ``~/object_pose`` and ``~/markers``; ``/robot_description``
+  (transient-local); TF ``world -> genhoi_object`` where tf2_ros is importable.
+
+Busy policy: one generation at a time; up to ``max_queue`` accepted goals (and
+topic commands) wait in FIFO order. A goal arriving when 1 + max_queue are
+outstanding is rejected in goal_callback (logged); a command is dropped
+(logged). Every accepted goal ends succeeded, aborted (error_code +
+error_message) or canceled; a waiting goal that is cancelled ends at once.
+
+Spin it with a MultiThreadedExecutor (``main`` does): the running goal holds one
+executor thread (ReentrantCallbackGroup) while goal, cancel and stream
+callbacks run on the others, as in ros2/examples' ``server_queue_goals.py``.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+import traceback
+
+from rclpy.action import ActionServer, CancelResponse, GoalResponse
+from rclpy.callback_groups import ReentrantCallbackGroup
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+
+from genhoi_core.errors import GenHOIError
+from genhoi_core.export.ros_layout import DEFAULT_MARKER_MAX_FACES
+from genhoi_core.geometry.mesh import DEFAULT_MAX_FACES, ObjectMesh
+from genhoi_core.pipeline import MAX_SAMPLER_STEPS, GenerationCancelled, GenHOIPipeline
+from genhoi_core.representation import WINDOW_FRAMES
+from genhoi_ros import mesh_uri, node_utils
+from genhoi_ros import message_builders as mb
+from genhoi_ros.message_builders import descriptor as d
+from genhoi_ros.conversions import mesh_to_msg, msg_to_mesh, sequence_to_msg
+
+from genhoi_msgs.action import GenerateHOI
+from genhoi_msgs.msg import HOITrajectory
+from shape_msgs.msg import Mesh
+from std_msgs.msg import String
+
+LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+Result = GenerateHOI.Result
+PARAMETERS = [  # (name, default, descriptor); docs/ros.md lists them with units
+    ("weights", "", d("Checkpoint directory ('' = genhoi_core/weights); loaded once at start-up", read_only=True)),
+    ("device", "cpu", d("Torch device of the networks", read_only=True, constraints="cpu, cuda or cuda:N")),
+    ("sampler", "ddim", d("Default diffusion sampler of a goal", constraints="ddim or ddpm")),
+    ("sampler_steps", 50, d("Default DDIM denoising steps (DDPM always runs 1000)", int_range=(1, MAX_SAMPLER_STEPS))),
+    ("guidance", True, d("Default for inference-time reconstruction guidance")),
+    ("seed", 0, d("Default random seed of a goal (goal seed -1) and of topic commands", int_range=(0, 2**31 - 1))),
+    ("fps", 30, d("Stream rate of joint_states/object_pose/markers (Hz); sequences are 30 fps", int_range=(1, 240))),
+    ("frame_id", "world", d("Fixed frame of trajectories, poses and markers (z up, metres)")),
+    ("mesh_roots", mesh_uri.default_mesh_roots(),
+     d("Directories mesh URIs may point into (paths or package://genhoi_ros[/...])", read_only=True)),
+    ("mesh_uri", "", d("Mesh file for ~/command when no mesh came on ~/object_mesh ('' = none)")),
+    ("max_queue", 4, d("Accepted goals/commands that may wait behind the running one", int_range=(0, 64))),
+    ("max_mesh_faces", DEFAULT_MAX_FACES, d("Meshes with more faces are refused (INVALID_MESH)",
+                                            int_range=(4, 2_000_000))),
+    ("marker_max_faces", DEFAULT_MARKER_MAX_FACES, d("Object marker TRIANGLE_LIST is decimated to this many faces",
+                                                     int_range=(1, 200_000))),
+    ("stream", True, d("Stream each new trajectory on joint_states/object_pose/markers")),
+    ("publish_robot_description", True, d("Publish the human URDF on /robot_description (transient-local)",
+                                          read_only=True)),
+]
+CHECKS = {"sampler": node_utils.check_sampler, "device": node_utils.check_device,
+          "frame_id": node_utils.check_frame_id, "mesh_roots": node_utils.check_non_empty_strings}
+
+
+class GeneratorNode(Node):
+    """``pipeline``: a ready GenHOIPipeline to use instead of loading ``weights`` (tests)."""
+
+    def __init__(self, *, pipeline: GenHOIPipeline | None = None, node_name: str = "generator", **kwargs):
+        super().__init__(node_name, **kwargs)
+        self.params = node_utils.declare_parameters(self, PARAMETERS, CHECKS)
+        start = time.perf_counter()
+        weights = self.params.weights or "genhoi_core/weights"
+        if pipeline is None:
+            pipeline = GenHOIPipeline.from_pretrained(self.params.weights or None, device=self.params.device)
+        else:
+            weights = "(pipeline passed in)"
+        pipeline.text_encoder.encode(["warm up"])  # loads the text encoder now, not on the first goal
+        self._pipeline, self._queue, self._stopping = pipeline, node_utils.JobQueue(), False
+        self._roots = mesh_uri.resolve_roots(self.params.mesh_roots)
+        self._topic_mesh: ObjectMesh | None = None
+        self._jobs = 0
+        self._trajectory_listeners = []
+        self._traj_pub = self.create_publisher(HOITrajectory, "~/trajectory", LATCHED)
+        self._mesh_pub = self.create_publisher(Mesh, "~/trajectory_mesh", LATCHED)
+        self._streamer = node_utils.TrajectoryStreamer(self)  # ~/joint_states, ~/object_pose, ~/markers, TF
+        if self.params.publish_robot_description:
+            self.create_publisher(String, "/robot_description", LATCHED).publish(mb.robot_description_msg())
+        self.create_subscription(Mesh, "~/object_mesh", self._on_mesh, LATCHED)
+        self.create_subscription(String, "~/command", self._on_command, 10)
+        self._action = ActionServer(self, GenerateHOI, "~/generate", execute_callback=self._execute,
+                                    goal_callback=self._on_goal, handle_accepted_callback=self._on_accepted,
+                                    cancel_callback=self._on_cancel, callback_group=ReentrantCallbackGroup())
+        self.get_logger().info(f"genhoi generator ready: weights {weights}, device {self.params.device}, "
+                               f"loaded in {time.perf_counter() - start:.1f} s")
+
+    # -- action ----------------------------------------------------------------
+
+    def _on_goal(self, goal):
+        reason = self._queue.reserve(1 + self.params.max_queue) if not self._stopping else "shutting down"
+        if reason:
+            self.get_logger().warning(f"goal rejected: {reason} (text {goal.text[:60]!r})")
+            return GoalResponse.REJECT
+        return GoalResponse.ACCEPT
+
+    def _on_accepted(self, goal_handle):
+        self._queue.submit(_key(goal_handle), goal_handle.execute)
+
+    def _on_cancel(self, goal_handle):
+        start = self._queue.take_waiting(_key(goal_handle))
+        if start is not None:  # never started: end it now instead of at its turn
+            start()
+        return CancelResponse.ACCEPT
+
+    def _execute(self, goal_handle):
+        try:
+            if not self._queue.is_active(_key(goal_handle)):  # a waiting goal, cancelled or shut down
+                return node_utils.end_waiting_goal(goal_handle, shutting_down=self._stopping)
+            return self._run_goal(goal_handle)
+        finally:
+            self._queue.finish(_key(goal_handle))
+
+    def _run_goal(self, goal_handle):
+        request_id = _key(goal_handle).hex()
+        start = time.perf_counter()
+        try:
+            if self._stopping or goal_handle.is_cancel_requested:
+                raise GenerationCancelled("cancelled before it started" if not self._stopping else "shutting down")
+            request = mb.request_from_goal(goal_handle.request, defaults=self._defaults(),
+                                           load_mesh=self._load_mesh, max_faces=self.params.max_mesh_faces)
+            msg = self._generate(request, request_id, goal_handle.publish_feedback,
+                                 lambda: goal_handle.is_cancel_requested or self._stopping)
+        except Exception as err:  # noqa: BLE001 - every goal must end; the node keeps serving
+            code = mb.error_code_for(err)
+            if code == Result.INTERNAL:
+                self.get_logger().error(f"goal {request_id[:8]}: internal error\n{traceback.format_exc()}")
+            else:
+                self.get_logger().warning(f"goal {request_id[:8]}: {mb.ERROR_NAMES[code]}: {err}")
+            if code == Result.CANCELLED and goal_handle.is_cancel_requested:
+                goal_handle.canceled()
+            else:
+                goal_handle.abort()
+            message = str(err) if isinstance(err, GenHOIError) else f"internal error: {type(err).__name__}: {err}"
+            return mb.result_msg(error_code=code, error_message=message,
+                                 generation_time_s=time.perf_counter() - start)
+        goal_handle.publish_feedback(mb.ProgressTracker().done())
+        goal_handle.succeed()
+        return mb.result_msg(trajectory=msg, generation_time_s=time.perf_counter() - start)
+
+    # -- topic interface -------------------------------------------------------
+
+    def _on_mesh(self, msg: Mesh):
+        try:
+            self._topic_mesh = msg_to_mesh(msg, name="topic_mesh")
+            self.get_logger().info(f"object mesh received: {len(msg.vertices)} vertices, {len(msg.triangles)} faces")
+        except GenHOIError as err:
+            self.get_logger().warning(f"object mesh on ~/object_mesh ignored: {err}")
+
+    def _on_command(self, msg: String):
+        if self._stopping or self.executor is None:
+            return
+        reason = self._queue.reserve(1 + self.params.max_queue)
+        if reason:
+            self.get_logger().warning(f"command dropped: {reason} ({msg.data[:60]!r})")
+            return
+        self._jobs += 1
+        job = f"command-{self._jobs}"
+        self._queue.submit(job, lambda: self.executor.create_task(self._run_command, job, msg.data))
+
+    def _run_command(self, job: str, text: str):
+        try:
+            mesh = self._topic_mesh
+            if mesh is None:
+                if not self.params.mesh_uri:
+                    raise mb.RequestError(Result.INVALID_MESH, "no mesh: publish one on ~/object_mesh or set mesh_uri")
+                mesh = self._load_mesh(self.params.mesh_uri)
+            opts = self._defaults()
+            request = mb.GenerationRequest(text=text, mesh=mesh, motion=None, num_frames=WINDOW_FRAMES, seed=opts.seed,
+                                           sampler=mb.sampler_options(opts.sampler, opts.sampler_steps, opts.guidance))
+            self._generate(request, job, None, lambda: self._stopping)
+        except GenHOIError as err:
+            self.get_logger().warning(f"{job} failed: {mb.ERROR_NAMES[mb.error_code_for(err)]}: {err}")
+        except Exception:  # noqa: BLE001 - log and keep serving
+            self.get_logger().error(f"{job}: internal error\n{traceback.format_exc()}")
+        finally:
+            self._queue.finish(job)
+
+    # -- shared ----------------------------------------------------------------
+
+    def _defaults(self) -> mb.GeneratorDefaults:
+        p = self.params
+        return mb.GeneratorDefaults(seed=p.seed, sampler=p.sampler, sampler_steps=p.sampler_steps, guidance=p.guidance)
+
+    def _load_mesh(self, uri: str) -> ObjectMesh:
+        path = mesh_uri.resolve_mesh_uri(uri, self._roots)
+        return ObjectMesh.load(path, max_faces=self.params.max_mesh_faces)
+
+    def _generate(self, request, request_id, on_feedback, should_stop) -> HOITrajectory:
+        tracker = mb.ProgressTracker()
+
+        def callback(stage, step, total):
+            if should_stop():
+                return False
+            if on_feedback is not None:
+                on_feedback(tracker.update(stage, step, total))
+            return True
+
+        result = self._pipeline.generate(request.text, request.mesh, callback=callback, **request.kwargs())
+        seq = result.sequence
+        msg = sequence_to_msg(seq, request_id=request_id, frame_id=self.params.frame_id,
+                              stamp=self.get_clock().now())
+        if seq.object_mesh is not None:
+            self._mesh_pub.publish(mesh_to_msg(seq.object_mesh))
+        self._traj_pub.publish(msg)
+        self.get_logger().info(f"{request_id[:16]}: {seq.num_frames} frames in {result.timings_s['total']:.1f} s")
+        for listener in list(self._trajectory_listeners):
+            listener(seq, msg)
+        if self.params.stream:
+            self._streamer.play(mb.TrajectoryFrames(seq, frame_id=self.params.frame_id,
+                                                    max_object_faces=self.params.marker_max_faces), self.params.fps)
+        return msg
+
+    def add_trajectory_listener(self, listener) -> None:
+        """Call ``listener(seq, msg)`` after each trajectory is published (in-process recording)."""
+        self._trajectory_listeners.append(listener)
+
+    def begin_shutdown(self) -> None:
+        """Stop accepting work, cancel the running generation, end waiting goals."""
+        self._stopping = True
+        for start in self._queue.take_all_waiting():
+            start()
+
+    def is_idle(self) -> bool:
+        return self._queue.is_idle()
+
+    def destroy_node(self):
+        self.begin_shutdown()
+        self._streamer.stop()
+        self._action.destroy()
+        return super().destroy_node()
+
+
+def _key(goal_handle) -> bytes:
+    return bytes(goal_handle.goal_id.uuid)
+
+
+def main(args=None):
+    """``ros2 run genhoi_ros generator``: spin until SIGINT/SIGTERM, then stop cleanly (exit 0)."""
+    from genhoi_ros.bringup import main_for
+
+    return main_for(GeneratorNode, "generator", args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

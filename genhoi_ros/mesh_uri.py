@@ -1,0 +1,161 @@
+"""Mesh URIs from ROS requests, resolved to files inside allowed roots only.
+
+A goal's ``object_mesh_uri``, the generator's ``mesh_uri`` parameter and a
+trajectory's ``object_mesh_uri`` come from the ROS graph, i.e. from anyone on
+the network, so a URI is turned into a path under these rules
+(:func:`resolve_mesh_uri`):
+
+* accepted forms: a plain path (``/data/box.obj``, or ``box.obj`` relative to
+  each root in turn), ``file:///abs/path.obj`` (host empty or ``localhost``) and
+  ``package://genhoi_ros/<path>`` (the package's share directory). Any other
+  scheme (``http``, ``https``, ``ftp``, ``data``, ``package://<other>``...) is
+  refused: the nodes never fetch anything from the network;
+* a ``..`` component is refused outright (before any resolution);
+* the path is resolved (symlinks followed) and must then lie inside one of the
+  resolved roots, so a symlink inside a root that points elsewhere is refused;
+* it must be an existing regular file (no directory, FIFO or device), and its
+  size is checked against ``max_bytes`` before a byte is read.
+
+Roots are plain paths or ``package://genhoi_ros[/<sub>]``. For the package
+share directory, the resolved targets of its top-level entries also count as
+inside it: a development install (``scripts/bootstrap.sh``) links
+``share/genhoi_ros/sim`` etc. to the source tree, and those links are part of
+the installed package, not an escape. User roots get no such allowance.
+
+Every refusal raises :class:`MeshUriError`, a
+:class:`genhoi_core.errors.MeshError`, so the generator reports it as
+``INVALID_MESH`` with the reason. No rclpy import: only ``ament_index_python``,
+and only when a ``package://`` URI is used.
+"""
+
+from __future__ import annotations
+
+import os
+import stat
+from pathlib import Path, PurePosixPath
+from urllib.parse import unquote, urlsplit
+
+from genhoi_core.errors import MeshError
+
+__all__ = ["PACKAGE", "MeshUriError", "default_mesh_roots", "package_share", "resolve_mesh_uri", "resolve_roots"]
+
+PACKAGE = "genhoi_ros"
+_PACKAGE_PREFIX = f"package://{PACKAGE}"
+DEFAULT_MAX_BYTES = 128 * 2**20  # bytes; the same default as ObjectMesh.load
+
+
+class MeshUriError(MeshError):
+    """A mesh URI is refused (scheme, traversal, outside the roots, not a file, too big)."""
+
+
+def package_share() -> Path:
+    """The share directory of genhoi_ros (ament index), or MeshUriError."""
+    try:
+        from ament_index_python.packages import PackageNotFoundError, get_package_share_directory
+    except ImportError as err:  # pragma: no cover - ament_index_python ships with rclpy
+        raise MeshUriError(f"package:// URIs need ament_index_python ({err})") from None
+    try:
+        return Path(get_package_share_directory(PACKAGE))
+    except (PackageNotFoundError, ValueError, LookupError) as err:
+        raise MeshUriError(f"package {PACKAGE} is not in the ament index (AMENT_PREFIX_PATH): {err}") from None
+
+
+def default_mesh_roots() -> list[str]:
+    """Roots used when the ``mesh_roots`` parameter is left at its default."""
+    return [_PACKAGE_PREFIX]
+
+
+def _relative_parts(text: str, what: str) -> tuple[str, ...]:
+    parts = PurePosixPath(text).parts
+    if ".." in parts:
+        raise MeshUriError(f"{what} {text!r} contains a '..' component; paths must not climb out of a root")
+    return parts
+
+
+def _root_dirs(root: str) -> list[Path]:
+    """The resolved directories that count as inside ``root``."""
+    if root == _PACKAGE_PREFIX or root.startswith(_PACKAGE_PREFIX + "/"):
+        share = package_share()
+        sub = share.joinpath(*_relative_parts(root[len(_PACKAGE_PREFIX):].lstrip("/"), "mesh root"))
+        dirs = [sub.resolve()]
+        if sub == share and share.is_dir():  # installed links (development install), see module docstring
+            dirs += [entry.resolve() for entry in share.iterdir() if entry.is_symlink()]
+        return dirs
+    if "://" in root:
+        raise MeshUriError(f"mesh root {root!r}: only plain paths and {_PACKAGE_PREFIX}[/...] are allowed")
+    if not root:
+        raise MeshUriError("an empty mesh root is not allowed")
+    return [Path(os.path.expanduser(root)).resolve()]
+
+
+def resolve_roots(roots) -> list[tuple[str, list[Path]]]:
+    """``[(root as given, [resolved dirs])]``; roots that do not exist are kept (they match nothing)."""
+    return [(str(root), _root_dirs(str(root))) for root in roots]
+
+
+def _candidates(uri: str, roots: list[tuple[str, list[Path]]]) -> list[Path]:
+    split = urlsplit(uri)
+    scheme = split.scheme.lower()
+    if scheme == "file":
+        if split.netloc not in ("", "localhost"):
+            raise MeshUriError(f"mesh URI {uri!r}: file:// URIs must name a local file (host '' or localhost)")
+        path = unquote(split.path)
+        _relative_parts(path, "mesh path")
+        if not path.startswith("/"):
+            raise MeshUriError(f"mesh URI {uri!r}: a file:// URI needs an absolute path")
+        return [Path(path)]
+    if scheme == "package":
+        if split.netloc != PACKAGE:
+            raise MeshUriError(f"mesh URI {uri!r}: only package://{PACKAGE}/... is allowed")
+        rel = _relative_parts(unquote(split.path).lstrip("/"), "mesh path")
+        if not rel:
+            raise MeshUriError(f"mesh URI {uri!r} names no file")
+        return [package_share().joinpath(*rel)]
+    if scheme and len(scheme) > 1:  # "http://", "ftp:", "data:"... (a 1-letter scheme would be a drive)
+        raise MeshUriError(f"mesh URI {uri!r}: scheme {scheme!r} is not allowed; use a path, file:// or "
+                           f"{_PACKAGE_PREFIX}/... (nothing is fetched from the network)")
+    parts = _relative_parts(uri, "mesh path")
+    path = Path(os.path.expanduser(uri))
+    if path.is_absolute():
+        return [path]
+    return [dirs[0].joinpath(*parts) for _, dirs in roots]
+
+
+def resolve_mesh_uri(uri: str, roots, *, max_bytes: int = DEFAULT_MAX_BYTES) -> Path:
+    """The resolved path of the mesh file ``uri`` names, checked as the module docstring says.
+
+    Args:
+        uri: the URI or path.
+        roots: allowed roots (strings, see the module docstring), or the output of
+            :func:`resolve_roots` (resolve once, reuse per request).
+        max_bytes: files larger than this are refused before reading.
+
+    Raises:
+        MeshUriError: with the reason.
+    """
+    if not isinstance(uri, str) or not uri.strip():
+        raise MeshUriError("no mesh URI given")
+    if "\0" in uri:
+        raise MeshUriError("mesh URI contains a NUL character")
+    uri = uri.strip()
+    resolved_roots = roots if roots and isinstance(roots[0], tuple) else resolve_roots(roots)
+    if not resolved_roots:
+        raise MeshUriError("no mesh roots are configured (parameter mesh_roots): mesh files are disabled")
+    allowed = [d for _, dirs in resolved_roots for d in dirs]
+    names = ", ".join(r for r, _ in resolved_roots)
+    for candidate in _candidates(uri, resolved_roots):
+        try:
+            real = candidate.resolve(strict=True)
+        except (FileNotFoundError, NotADirectoryError):
+            continue
+        except (OSError, RuntimeError) as err:  # symlink loop, permission
+            raise MeshUriError(f"mesh URI {uri!r}: cannot resolve {candidate}: {err}") from None
+        if not any(real == d or real.is_relative_to(d) for d in allowed):
+            raise MeshUriError(f"mesh URI {uri!r} resolves to {real}, outside the allowed mesh roots ({names})")
+        info = real.stat()
+        if not stat.S_ISREG(info.st_mode):
+            raise MeshUriError(f"mesh URI {uri!r}: {real} is not a regular file")
+        if info.st_size > max_bytes:
+            raise MeshUriError(f"mesh URI {uri!r}: {real} has {info.st_size} bytes; the limit is {max_bytes}")
+        return real
+    raise MeshUriError(f"mesh URI {uri!r}: no such file in the allowed mesh roots ({names})")
