@@ -223,10 +223,12 @@ class GenHOIPipeline:
         frames = [rep.CanonicalFrame.from_pelvis(window.root_pos[k].astype(np.float64), global_rot[i, 0])
                   for i, k in enumerate(keyframes)]
         human = np.stack([f.to_canonical_points(h) for f, h in zip(frames, human_world)])
+        hands = np.stack([f.to_canonical_points(window.joints[k_i, [skeleton.LEFT_HAND, skeleton.RIGHT_HAND]])
+                          for f, k_i in zip(frames, keyframes)])
         k = len(keyframes)
         out = self.anchornet(torch.as_tensor(human, dtype=torch.float32, device=self.device),
                              geometry.keypoints[None].expand(k, -1, -1).to(self.device),
-                             text_emb.expand(k, -1))
+                             text_emb.expand(k, -1), torch.as_tensor(hands, dtype=torch.float32, device=self.device))
         poses = np.tile(np.eye(4), (k, 1, 1))
         for i, frame in enumerate(frames):
             poses[i, :3, :3] = frame.to_world_rotations(out["rotation"][i].double().cpu().numpy())

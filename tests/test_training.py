@@ -175,9 +175,10 @@ def test_anchornet_train_and_load(data_dir, tmp_path):
     gen = torch.Generator().manual_seed(0)
     human, keypoints = torch.randn(1, 400, 3, generator=gen), torch.randn(1, 64, 3, generator=gen) * 0.1
     text = torch.randn(1, 384, generator=gen)
+    hands = torch.randn(1, 2, 3, generator=gen) * 0.3
     result.model.eval()
     with torch.no_grad():
-        a, b = model(human, keypoints, text), result.model(human, keypoints, text)
+        a, b = model(human, keypoints, text, hands), result.model(human, keypoints, text, hands)
     assert torch.equal(a["rotation"], b["rotation"]) and torch.equal(a["translation"], b["translation"])
 
 

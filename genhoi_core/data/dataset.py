@@ -240,6 +240,8 @@ class AnchorFrameDataset(Dataset):
             "object_pos": torch.as_tensor(pos, dtype=torch.float32),
             "text_emb": self.text_embeddings[text],
             "hand_contact": torch.as_tensor(seq.contacts[t, :2]),
+            "hand_joints": torch.as_tensor(frame.to_canonical_points(
+                seq.joints[t, [skeleton.LEFT_HAND, skeleton.RIGHT_HAND]]), dtype=torch.float32),
         }
 
 

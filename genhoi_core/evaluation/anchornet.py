@@ -69,7 +69,7 @@ def evaluate_keyframes(model, test: AnchorFrameDataset, *, baseline: NearestNeig
         items = [test[i] for i in range(start, min(start + batch_size, len(test)))]
         batch = {k: torch.stack([it[k] for it in items]).to(device) for k in items[0]}
         with torch.no_grad():
-            out = model(batch["human_points"], batch["object_keypoints"], batch["text_emb"])
+            out = model(batch["human_points"], batch["object_keypoints"], batch["text_emb"], batch["hand_joints"])
         for j in range(len(items)):
             predictions["anchornet"].append((out["rotation"][j].double().cpu().numpy(),
                                              out["translation"][j].double().cpu().numpy()))

@@ -4,7 +4,10 @@ Object Pop-up (Petrov et al. 2023) without its class encoder, with geometric and
 text encodings:
 
 1. PointNet++ over the human point cloud, fused with an encoding of the object
-   template and the text, regresses the object centre.
+   template and the text, regresses the object centre, as a residual from the
+   midpoint of the two hand joints (a deviation from Object Pop-up: with CPU
+   training budgets of minutes, starting from the hands converges much faster;
+   the hand joints come from the same body pose as the point cloud).
 2. The 3000 human points nearest that centre are re-encoded relative to it.
 3. An MLP predicts, for each of 1500 canonical object keypoints, the offset that
    moves it (placed at the centre) to its final position.
@@ -76,7 +79,7 @@ class AnchorNet(nn.Module):
         self.object_encoder = PointNet2Encoder(in_channels=0, out_dim=f, config=pointnet)
         self.local_encoder = PointNet2Encoder(in_channels=0, out_dim=f, config=pointnet)
         self.text_proj = nn.Linear(config.text_dim, f)
-        self.center_head = mlp(3 * f, config.hidden_dim, 3)
+        self.center_head = mlp(3 * f + 6, config.hidden_dim, 3)
         self.offset_head = nn.Sequential(
             nn.Linear(3 + 3 * f, config.hidden_dim), nn.SiLU(),
             nn.Linear(config.hidden_dim, config.hidden_dim), nn.SiLU(),
@@ -95,13 +98,14 @@ class AnchorNet(nn.Module):
         if not isinstance(text_emb, torch.Tensor) or text_emb.dim() != 2:
             raise GenHOIError("text_emb must be a (B, D) tensor of sentence embeddings")
 
-    def forward(self, human_points, object_keypoints, text_emb, *, center=None) -> dict[str, torch.Tensor]:
+    def forward(self, human_points, object_keypoints, text_emb, hand_joints, *, center=None) -> dict[str, torch.Tensor]:
         """Predict the object pose.
 
         Args:
             human_points: (B, N, 3) human surface points, N >= local_points.
             object_keypoints: (B, M, 3) canonical object keypoints (centred template).
             text_emb: (B, text_dim).
+            hand_joints: (B, 2, 3) left and right hand joint positions.
             center: optional (B, 3) centre used for the neighbourhood and the
                 offsets (teacher forcing in training); default the prediction.
 
@@ -115,7 +119,11 @@ class AnchorNet(nn.Module):
         g_human = self.human_encoder(human_points)
         g_object = self.object_encoder(object_keypoints)
         g_text = self.text_proj(text_emb)
-        pred_center = self.center_head(torch.cat([g_human, g_object, g_text], dim=-1))
+        if not isinstance(hand_joints, torch.Tensor) or hand_joints.shape[1:] != (2, 3):
+            raise GenHOIError("hand_joints must be a (B, 2, 3) tensor (left, right hand joint positions)")
+        hand_mid = hand_joints.mean(dim=1)
+        features = torch.cat([g_human, g_object, g_text, (hand_joints - hand_mid[:, None]).flatten(1)], dim=-1)
+        pred_center = hand_mid + self.center_head(features)
         anchor = pred_center if center is None else center
         _, idx = knn(anchor[:, None], human_points, self.config.local_points)
         local = index_points(human_points, idx[:, 0]) - anchor[:, None]
@@ -132,7 +140,8 @@ class AnchorNet(nn.Module):
         kp = batch["object_keypoints"]
         target = kp @ batch["object_rot"].transpose(1, 2) + batch["object_pos"][:, None]
         jitter = torch.randn(batch["object_pos"].shape, generator=generator) * self.config.center_jitter_m
-        out = self(batch["human_points"], kp, batch["text_emb"], center=batch["object_pos"] + jitter.to(kp))
+        out = self(batch["human_points"], kp, batch["text_emb"], batch["hand_joints"],
+                   center=batch["object_pos"] + jitter.to(kp))
         center_loss = ((out["center"] - batch["object_pos"]) ** 2).sum(-1).mean()
         offset_loss = ((out["keypoints"] - target) ** 2).sum(-1).mean()
         total = self.config.center_loss_weight * center_loss + self.config.offset_loss_weight * offset_loss
