@@ -30,7 +30,11 @@ BODY_RANGES = {  # uniform ranges of the BodyShape scale factors
 ATTEMPTS_PER_OBJECT = 8
 MAX_OBJECTS = 6
 MAX_CONTACT_ERROR = 0.003  # m; FK hand joint vs planned contact target
-MAX_BODY_PENETRATION = 0.03  # m; non-hand body capsules into the object (arms hugging a box touch it)
+MAX_BODY_PENETRATION = 0.02  # m; non-hand capsules into a held object (arms hugging a box touch it);
+#   the physics check's penetration limit (simulation.PlausibilityThresholds.penetration_cm)
+MAX_FREE_PENETRATION = 0.005  # m; any capsule into the object while it is not held. MuJoCo resolves an
+#   overlap of a kinematic body with a free object by shoving the object out (about the depth, plus momentum):
+#   1.35 cm of thigh in a standing cylinder tipped it 16 deg (seed 2). A few mm is only a nudge.
 GENERATOR_FPS = 30.0  # the scripts are timed at 30 Hz; other rates are resampled
 
 
@@ -68,9 +72,11 @@ def _attempt(obj, interaction, sub, T):
         raise PlanError("arm IK clamped during contact")
     if exe.pose.leg_reached.mean() < 0.98:
         raise PlanError("legs cannot reach the footsteps")
-    pen = body_penetration(limbs, exe.pose, script, obj)
-    if pen > MAX_BODY_PENETRATION:
-        raise PlanError(f"body penetrates the object by {pen:.3f} m")
+    pen_held, pen_free = body_penetration(limbs, exe.pose, script, obj)
+    if pen_held > MAX_BODY_PENETRATION:
+        raise PlanError(f"body penetrates the held object by {pen_held:.3f} m")
+    if pen_free > MAX_FREE_PENETRATION:
+        raise PlanError(f"body runs into the free object by {pen_free:.3f} m")
     return shape, limbs, script, exe
 
 

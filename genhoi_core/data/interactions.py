@@ -705,35 +705,19 @@ SCRIPTS = {
 
 # --- execution ---------------------------------------------------------------------------------
 
-_BODY_CAPSULES = None
-
-
-def _body_capsules():
-    global _BODY_CAPSULES
-    if _BODY_CAPSULES is None:
-        from genhoi_core import body
-
-        keep = [i for i, p in enumerate(body.BODY_PARTS) if p.name not in body.HAND_PARTS]
-        _BODY_CAPSULES = (np.array(keep), body.part_drivers()[keep], body.capsule_radii()[keep])
-    return _BODY_CAPSULES
-
-
-def body_penetration(limbs: M.Limbs, pose: M.PoseResult, script: Script, obj: LibraryObject,
-                     frame_stride: int = 3, samples: int = 5, return_detail: bool = False):
-    """Deepest penetration (m) of the non-hand body capsules into the object (capsule axis SDF - radius).
-
-    Procedural objects use their analytic SDF; mesh objects their oriented bounding box
-    shrunk by 15% (cheap and conservative enough for a rejection test).
-    """
+def capsule_depth(limbs: M.Limbs, pose: M.PoseResult, script: Script, obj: LibraryObject, frames,
+                  samples: int = 5) -> np.ndarray:
+    """(F, P) depth (m, > 0 inside) of each body capsule's axis samples into the object at ``frames``."""
     from genhoi_core import body
 
-    keep, drivers, radii = _body_capsules()
-    ends = body.capsule_endpoints_rest(limbs.offsets)[keep]  # (P, 2, 3)
+    drivers = body.part_drivers()
+    radii = body.capsule_radii()
+    ends = body.capsule_endpoints_rest(limbs.offsets)  # (P, 2, 3)
     rest = M.sk.rest_joints(limbs.offsets)
     s = np.linspace(0, 1, samples)
     axis = ends[:, None, 0] + s[None, :, None] * (ends[:, None, 1] - ends[:, None, 0])  # (P, S, 3) rest
     local = axis - rest[drivers][:, None]
-    fr = np.arange(0, len(script.yaw), frame_stride)
+    fr = np.asarray(frames)
     J = pose.joints[fr][:, drivers]  # (F, P, 3)
     G = pose.global_rot[fr][:, drivers]  # (F, P, 3, 3)
     world = J[:, :, None] + np.einsum("fpij,psj->fpsi", G, local)
@@ -741,13 +725,57 @@ def body_penetration(limbs: M.Limbs, pose: M.PoseResult, script: Script, obj: Li
     p = script.obj_pos[fr]
     loc = np.einsum("fji,fpsj->fpsi", R, world - p[:, None, None])
     sd = _fast_sdf(obj)(loc.reshape(-1, 3)).reshape(loc.shape[:-1])
-    depth = radii[None, :, None] - sd
-    if return_detail:
-        f, part, _ = np.unravel_index(np.argmax(depth), depth.shape)
-        from genhoi_core import body as _b
+    return (radii[None, :, None] - sd).max(axis=-1)
 
-        return float(max(0.0, depth.max())), _b.BODY_PARTS[keep[part]].name, int(fr[f])
-    return float(max(0.0, depth.max()))
+
+def body_penetration(limbs: M.Limbs, pose: M.PoseResult, script: Script, obj: LibraryObject,
+                     frame_stride: int = 1, samples: int = 5, return_detail: bool = False):
+    """Deepest penetration (m) of the body capsules into the object (capsule axis SDF - radius).
+
+    Returns ``(held, free)``:
+
+    * ``held``: the non-hand capsules in frames where a hand holds the object (arms hugging
+      a box touch it; the hands themselves are placed by the grasp validation);
+    * ``free``: every capsule in frames where no hand holds the object, plus each hand's
+      own capsule in the frames where that hand is not in contact (reaching in, letting go,
+      swinging past). A body part inside a *free* object would shove it: the physics
+      check (genhoi_core.simulation) then sees the object kicked away from its trajectory.
+
+    Procedural objects use their analytic SDF; mesh objects their oriented bounding box
+    shrunk by 15% (cheap and conservative enough for a rejection test). With
+    ``return_detail`` also the worst (part name, frame) of each.
+    """
+    from genhoi_core import body
+
+    T = len(script.yaw)
+    fr = np.arange(0, T, frame_stride)
+    depth = capsule_depth(limbs, pose, script, obj, fr, samples)  # (F, P)
+    t = np.arange(T)
+    contact = np.zeros((T, 2), bool)
+    for side, interval in enumerate(script.contact):
+        if interval is not None and script.grasps[side] is not None:
+            contact[:, side] = (t >= interval[0]) & (t < interval[1])
+    contact = contact[fr]
+    held = contact.any(axis=1)
+    hand_idx = [body.part_index(name) for name in body.HAND_PARTS]
+    is_hand = np.zeros(depth.shape[1], bool)
+    is_hand[hand_idx] = True
+    held_mask = held[:, None] & ~is_hand[None]
+    free_mask = ~held[:, None] & np.ones_like(is_hand)[None]
+    for side, k in enumerate(hand_idx):
+        free_mask[:, k] = ~contact[:, side]
+
+    def worst(mask):
+        d = np.where(mask, depth, -np.inf)
+        if not np.isfinite(d).any():
+            return 0.0, None, None
+        f, part = np.unravel_index(np.argmax(d), d.shape)
+        return float(max(0.0, d[f, part])), body.BODY_PARTS[part].name, int(fr[f])
+
+    h, f = worst(held_mask), worst(free_mask)
+    if return_detail:
+        return h, f
+    return h[0], f[0]
 
 
 def _fast_sdf(obj: LibraryObject):
@@ -830,6 +858,55 @@ def _reaim_wrists(script: Script, limbs: M.Limbs, pose: M.PoseResult, hand_rot: 
     return changed
 
 
+CLEARANCE = 0.015  # m; hand/forearm capsules reaching in or letting go stay this far out of the object
+_CLEAR_ITERS = 4
+
+
+def _clear_free_arms(script: Script, limbs: M.Limbs, obj: LibraryObject, pose: M.PoseResult, hand_pos, hand_rot,
+                     weight, in_contact, locals_) -> M.PoseResult:
+    """Keep reaching/releasing arms out of the object.
+
+    Outside its contact interval a hand's target is a blend of the hanging arm and the
+    grasp pre-pose (``APPROACH_OFFSET`` out along the surface normal); the straight blend
+    from a hand hanging beside the thigh to a grasp on a table top cuts through the
+    table's edge, and a hand inside an object that is not (or no longer) held would shove
+    it. Where the solved hand or forearm capsule comes within ``CLEARANCE`` of the object
+    in those frames, the pre-pose is moved further out along the normal (dilated and
+    smoothed over time so the motion stays smooth) and the arms are solved again.
+    ``hand_pos`` is updated in place.
+    """
+    from genhoi_core import body
+
+    T = len(script.yaw)
+    parts = [[body.part_index(f"{side}_hand"), body.part_index(f"{side}_forearm")] for side in ("left", "right")]
+    normals = np.zeros((T, 2, 3))
+    for side, g in enumerate(script.grasps):
+        if g is not None:
+            normals[:, side] = np.einsum("tij,j->ti", script.obj_rot, g.normal_local)
+    moving = (weight > 0) & ~in_contact
+    if not moving.any():
+        return pose
+    extra = np.zeros((T, 2))
+    kernel = np.hanning(9)
+    kernel /= kernel.sum()
+    for _ in range(_CLEAR_ITERS):
+        depth = capsule_depth(limbs, pose, script, obj, np.arange(T))  # (T, P)
+        need = np.zeros((T, 2))
+        for side in (0, 1):
+            d = depth[:, parts[side]].max(axis=1) + CLEARANCE
+            need[:, side] = np.where(moving[:, side] & (d > 0), d / np.maximum(weight[:, side], 0.25), 0.0)
+        if not need.any():
+            break
+        for side in (0, 1):
+            grown = np.array([need[max(0, t - 3):t + 4, side].max() for t in range(T)])
+            grown = np.convolve(np.pad(grown, 4, mode="edge"), kernel, mode="valid")
+            extra[:, side] = np.minimum(extra[:, side] + grown * moving[:, side], 0.3)
+        target = hand_pos + extra[..., None] * normals
+        pose = M.solve_pose(limbs, hand_pos=target, hand_rot=hand_rot, arm_weight=weight, **locals_)
+    hand_pos += extra[..., None] * normals
+    return pose
+
+
 def execute(script: Script, limbs: M.Limbs, rng, obj: LibraryObject | None = None) -> Execution:
     T = len(script.yaw)
     t = np.arange(T, dtype=np.float64)
@@ -874,6 +951,9 @@ def execute(script: Script, limbs: M.Limbs, rng, obj: LibraryObject | None = Non
         pose = M.solve_pose(limbs, root_xy=script.root_xy, yaw=yaw, drop=drop, bend=bend, feet=feet,
                             hand_pos=hand_pos, hand_rot=hand_rot, arm_weight=weight, arm_swing=swing,
                             pelvis_sway=sway)
+    if obj is not None:
+        pose = _clear_free_arms(script, limbs, obj, pose, hand_pos, hand_rot, weight, in_contact, locals_=dict(
+            root_xy=script.root_xy, yaw=yaw, drop=drop, bend=bend, feet=feet, arm_swing=swing, pelvis_sway=sway))
     err = 0.0
     hands = pose.joints[:, [22, 23]]
     if in_contact.any():
