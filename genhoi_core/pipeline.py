@@ -298,7 +298,25 @@ class GenHOIPipeline:
 
     # -- motion sources ------------------------------------------------------
 
-    def _motion_from_source(self, source, text, text_emb, geometry, num_frames, generator, sampler, callback):
+    def sample_prior(self, text: str, mesh, *, num_frames: int = rep.WINDOW_FRAMES, seed: int = 0,
+                     sampler: SamplerOptions | None = None,
+                     start: rep.CanonicalFrame | None = None) -> HOISequence:
+        """Human, object and contacts from the text + object model alone (the paper's "w/o CA").
+
+        ``start`` places the first frame's pelvis (default: at the origin facing +x).
+        """
+        mesh = mesh if isinstance(mesh, ObjectMesh) else ObjectMesh.load(mesh)
+        mesh, _ = mesh.canonicalised()
+        text = validate_text(text)
+        generator = torch.Generator(device="cpu").manual_seed(int(seed))
+        seq = self._motion_from_source("prior", text, self.text_encoder.encode([text]).to(self.device),
+                                       self.geometry.get(mesh), num_frames, generator, sampler or SamplerOptions(),
+                                       None, start=start)
+        seq.text, seq.object_mesh, seq.object_mesh_sha256 = text, mesh, mesh.sha256
+        return seq
+
+    def _motion_from_source(self, source, text, text_emb, geometry, num_frames, generator, sampler, callback,
+                            start: rep.CanonicalFrame | None = None):
         if source == "retrieval":
             if self.motion_library is None:
                 raise OptionsError("no motion library is installed; pass a motion or use the prior")
@@ -308,9 +326,9 @@ class GenHOIPipeline:
         pieces, previous = [], None
         prior_sampler = SamplerOptions(name=sampler.name, steps=sampler.steps, eta=sampler.eta,
                                        guidance=GuidanceConfig(enabled=False))
-        identity = rep.CanonicalFrame(yaw_rot=np.eye(3), offset=np.zeros(3))
-        for start in self._window_starts(num_frames):
-            frame = identity if previous is None else rep.CanonicalFrame.of_sequence(
+        first = start or rep.CanonicalFrame(yaw_rot=np.eye(3), offset=np.zeros(3))
+        for _ in self._window_starts(num_frames):
+            frame = first if previous is None else rep.CanonicalFrame.of_sequence(
                 previous, previous.num_frames - WINDOW_OVERLAP)
             known_x0 = None
             if previous is not None:

@@ -25,6 +25,19 @@ def add_parser(subparsers) -> None:
                         help="training sequences indexed by the retrieval baseline (default 300)")
     anchor.add_argument("--out", default=None, help="write results JSON and Markdown here")
     anchor.set_defaults(func=_anchornet)
+    gen = commands.add_parser(
+        "generation", help="stage 2: full sequences vs GenHOI-GT, w/o CA and keyframe interpolation",
+        description="Generate every held-out sequence from its text, object and ground-truth human motion "
+                    "with each method (genhoi, genhoi_gt, wo_ca, interpolation) and report the CHOIS/GenHOI "
+                    "metrics against the ground truth (contact P/R/F1 and C%, P_hand, foot sliding, MPJPE, "
+                    "T_root, T_obj in cm; O_obj unitless). Seeds are fixed; prints Markdown, writes JSON.")
+    gen.add_argument("--weights", default=None, help="weights dir (default: the shipped weights)")
+    gen.add_argument("--split", action="append", required=True, metavar="NAME=DIR", help=_SPLIT_HELP)
+    gen.add_argument("--max-sequences", type=int, default=20, help="sequences per split (default 20)")
+    gen.add_argument("--steps", type=int, default=10, help="DDIM steps (default 10)")
+    gen.add_argument("--seed", type=int, default=0, help="base seed (sequence i uses seed + i)")
+    gen.add_argument("--out", default=None, help="write results JSON and Markdown here")
+    gen.set_defaults(func=_generation)
 
 
 def _parse_splits(items: list[str]) -> dict[str, str]:
@@ -97,3 +110,50 @@ def anchornet_markdown(results: dict) -> str:
             lines.append(f"| {method} | " + " | ".join(f"{values.get(key, float('nan')):.2f}" for key, _ in _COLUMNS)
                          + " |")
     return "\n".join(lines) + "\n"
+
+
+_GEN_COLUMNS = (("contact_precision", "C_prec"), ("contact_recall", "C_rec"), ("contact_f1", "F1"),
+                ("contact_fraction", "C%"), ("p_hand_cm", "P_hand (cm)"), ("foot_sliding_cm", "FS (cm)"),
+                ("mpjpe_cm", "MPJPE (cm)"), ("t_root_cm", "T_root (cm)"), ("t_obj_cm", "T_obj (cm)"),
+                ("o_obj", "O_obj"))
+
+
+def generation_markdown(results: dict) -> str:
+    lines = []
+    for split, methods in results.items():
+        count = next(iter(methods.values()))["num_sequences"]
+        lines.append(f"\n**{split}** ({count} sequences)\n")
+        lines.append("| method | " + " | ".join(label for _, label in _GEN_COLUMNS) + " |")
+        lines.append("|---|" + "---|" * len(_GEN_COLUMNS))
+        for method, agg in methods.items():
+            lines.append(f"| {method} | " + " | ".join(f"{agg['mean'].get(key, float('nan')):.3g}"
+                                                       for key, _ in _GEN_COLUMNS) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def _generation(args) -> int:
+    import sys
+
+    import torch
+
+    from genhoi_core.data.store import HOIStore
+    from genhoi_core.evaluation.generation import evaluate_generation
+    from genhoi_core.pipeline import GenHOIPipeline
+
+    torch.manual_seed(args.seed)
+    pipeline = GenHOIPipeline.from_pretrained(args.weights)
+    results = {}
+    for name, path in _parse_splits(args.split).items():
+        store = HOIStore(path)
+        sequences = [store.sequence(i) for i in range(min(args.max_sequences, len(store)))]
+        results[name] = evaluate_generation(
+            pipeline, sequences, steps=args.steps, seed=args.seed,
+            progress=lambda done, total: print(f"{name}: {done}/{total}", file=sys.stderr))
+    table = generation_markdown(results)
+    print(table)
+    if args.out:
+        out = Path(args.out)
+        out.mkdir(parents=True, exist_ok=True)
+        (out / "generation.json").write_text(json.dumps(results, indent=2, default=float))
+        (out / "generation.md").write_text(table)
+    return 0

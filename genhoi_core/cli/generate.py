@@ -38,6 +38,28 @@ def add_parser(subparsers) -> None:
     parser.set_defaults(func=run)
 
 
+class _StageProgress:
+    """One progress bar per pipeline stage (motion prior, keyframes, diffusion...)."""
+
+    def __init__(self, tqdm):
+        self._tqdm = tqdm
+        self._bar = None
+        self._stage = None
+
+    def __call__(self, stage: str, step: int, total: int) -> None:
+        if stage != self._stage or self._bar is None:
+            self.close()
+            self._stage = stage
+            self._bar = self._tqdm(total=max(total, 1), desc=stage, unit="step", file=sys.stderr, leave=False)
+        self._bar.n = min(step + 1, self._bar.total)
+        self._bar.refresh()
+
+    def close(self) -> None:
+        if self._bar is not None:
+            self._bar.close()
+            self._bar = None
+
+
 def _load_motion(path: str):
     from genhoi_core.sequence import HOISequence
 
@@ -76,17 +98,10 @@ def run(args) -> int:
     started = time.perf_counter()
     pipeline = GenHOIPipeline.from_pretrained(args.weights, device=args.device)
     load_s = time.perf_counter() - started
-    bar = tqdm(total=1, desc="generate", unit="step", file=sys.stderr)
-
-    def progress(stage, step, total):
-        bar.total = max(total, 1)
-        bar.set_description(stage)
-        bar.n = step + 1
-        bar.refresh()
-
+    progress = _StageProgress(tqdm)
     result = pipeline.generate(args.text, mesh, motion=motion, motion_source=args.motion_source,
                                num_frames=args.frames, seed=args.seed, sampler=sampler, callback=progress)
-    bar.close()
+    progress.close()
     seq = result.sequence
     seq.object_mesh_uri = str(Path(args.object).resolve())
     paths = {"sequence": str(seq.save_npz(out / "sequence.npz"))}

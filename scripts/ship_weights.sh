@@ -1,0 +1,21 @@
+#!/usr/bin/env bash
+# Copy trained small-config checkpoints into the package as the shipped default weights.
+#
+#   scripts/ship_weights.sh [RUNS_DIR] [DATA_DIR]
+#
+# Takes RUNS_DIR/{anchornet,contactdm,prior}_small/{model.safetensors,config.json}
+# (the optimizer and trainer state stay behind: they only matter for --resume)
+# and rebuilds the motion library from the first 150 sequences of DATA_DIR.
+set -euo pipefail
+cd "$(dirname "${BASH_SOURCE[0]}")/.."
+RUNS="${1:-runs}"
+DATA="${2:-data/train}"
+DEST=genhoi_core/weights
+for kind in anchornet contactdm prior; do
+    src="$RUNS/${kind}_small"
+    [[ -f "$src/model.safetensors" && -f "$src/config.json" ]] || { echo "missing $src" >&2; exit 1; }
+    mkdir -p "$DEST/${kind}_small"
+    cp "$src/model.safetensors" "$src/config.json" "$DEST/${kind}_small/"
+done
+.venv/bin/python scripts/build_motion_library.py --data "$DATA" --num 150 --out "$DEST/motion_library.npz"
+du -sh "$DEST"
