@@ -72,7 +72,7 @@ def make_guidance_fn(normalizer: rep.FeatureNormalizer, object_points: torch.Ten
             (grad,) = torch.autograd.grad(total, features)
             features = (features - config.step_m * grad / grad.abs().amax().clamp_min(1e-8)).detach()
         if on_costs is not None:
-            on_costs(t, {k: float(v) for k, v in costs.items()})
+            on_costs(t, {k: float(v.detach()) for k, v in costs.items()})
         return normalizer.normalize(features)
 
     return guide
