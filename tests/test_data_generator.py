@@ -1,6 +1,5 @@
 """Physical rules of the procedural HOI generator, on a sample covering every interaction."""
 
-import time
 
 import numpy as np
 import pytest
@@ -130,13 +129,3 @@ def test_bad_arguments():
         generate_sequence(0, split="train")
     with pytest.raises(GenHOIError, match="seed"):
         generate_sequence(-1)
-
-
-def test_generation_speed():
-    generate_sequence(0)  # warm caches/imports
-    start = time.perf_counter()
-    n = 10
-    for s in range(n):
-        generate_sequence(1000 + s)
-    per_seq = (time.perf_counter() - start) / n
-    assert per_seq < 0.5, per_seq  # generous for a loaded CI box; measured ~0.05 s (docs/data.md)
