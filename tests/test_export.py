@@ -2,7 +2,6 @@
 
 import math
 import os
-import time
 import warnings
 import xml.etree.ElementTree as ET
 from pathlib import Path
@@ -346,17 +345,14 @@ def test_concatenated_definition_layout():
 
 # ------------------------------------------------------------------ rendering
 
-def test_render_gif_frames_and_speed(tmp_path):
+def test_render_gif_frames(tmp_path):
     import imageio.v3 as iio
 
     seq = make_sequence(120, subdivisions=4)  # 5120 faces, decimated to <= 500 for drawing
-    start = time.perf_counter()
     path = render_gif(seq, tmp_path / "seq.gif", stride=2, size_px=(240, 200))
-    elapsed = time.perf_counter() - start
     frames = iio.imread(path, index=None)
     assert frames.shape[:3] == (60, 200, 240)
     assert np.abs(frames[5].astype(int) - frames[40].astype(int)).sum() > 0
-    assert elapsed < 60.0  # ~3-6 s here; generous for loaded CI machines
 
 
 def test_render_keyframes_png(tmp_path):

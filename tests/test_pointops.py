@@ -1,4 +1,3 @@
-import time
 
 import numpy as np
 import pytest
@@ -85,24 +84,15 @@ def test_fps_with_duplicate_points_stays_distinct_and_covers_locations():
     assert sorted(i % 10 for i in idx[:10].tolist()) == list(range(10))
 
 
-def test_fps_is_fast_enough():
-    points = torch.rand(32, 4096, 3)
-    # One intra-op thread: on a shared, oversubscribed CPU (other test runs on the
-    # same 2 cores) torch's thread pool makes this loop of small ops ~10x slower,
-    # which would make the bound flaky without measuring anything about FPS.
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)
-    try:
-        farthest_point_sample(points, 8)  # warm-up
-        t0 = time.perf_counter()
-        idx = farthest_point_sample(points, 512)
-        elapsed = time.perf_counter() - t0
-    finally:
-        torch.set_num_threads(threads)
-    assert idx.shape == (32, 512)
-    # ~0.2-0.4 s single-threaded on the 2-core dev box (0.11 s with 2 idle cores);
-    # the bound still catches any per-point or per-batch Python loop.
-    assert elapsed < 3.0
+def test_fps_loops_over_samples_not_points(monkeypatch):
+    # FPS may loop once per sample; a per-point or per-batch Python loop would show
+    # up as far more argmax calls than samples.
+    calls = []
+    real_argmax = torch.Tensor.argmax
+    monkeypatch.setattr(torch.Tensor, "argmax", lambda self, *a, **k: calls.append(1) or real_argmax(self, *a, **k))
+    idx = farthest_point_sample(torch.rand(32, 4096, 3), 64)
+    assert idx.shape == (32, 64)
+    assert len(calls) <= 64
 
 
 def test_fps_errors_name_the_shapes():
