@@ -1,0 +1,56 @@
+"""The weights in genhoi_core/weights load by default and do what the docs claim."""
+
+import numpy as np
+import pytest
+import torch
+
+from genhoi_core import skeleton
+from genhoi_core.data.generator import generate_sequence
+from genhoi_core.models.anchornet import AnchorNetConfig
+from genhoi_core.pipeline import DEFAULT_WEIGHTS_DIR, GenHOIPipeline, SamplerOptions
+from genhoi_core.training.checkpoint import load_model
+
+
+@pytest.fixture(scope="module")
+def pipeline():
+    return GenHOIPipeline.from_pretrained()
+
+
+def test_every_shipped_model_is_safetensors_with_its_config():
+    for name in ("anchornet_small", "contactdm_small", "prior_small"):
+        assert (DEFAULT_WEIGHTS_DIR / name / "model.safetensors").is_file()
+        assert (DEFAULT_WEIGHTS_DIR / name / "config.json").is_file()
+    assert not list(DEFAULT_WEIGHTS_DIR.rglob("*.pt")) and not list(DEFAULT_WEIGHTS_DIR.rglob("*.pkl"))
+    _, config, _ = load_model(DEFAULT_WEIGHTS_DIR / "anchornet_small", kind="anchornet")
+    assert config == AnchorNetConfig.small()
+
+
+def test_default_pipeline_generates_a_valid_sequence(pipeline):
+    result = pipeline.generate("lift the box and put it down",
+                               DEFAULT_WEIGHTS_DIR.parent / "assets" / "objects" / "box.obj",
+                               seed=0, sampler=SamplerOptions(steps=10))
+    seq = result.sequence
+    assert seq.num_frames == 120 and result.motion_source == "prior"
+    # A trained prior stands on the floor: the lowest toe stays near the floor on average.
+    toes = seq.joints[:, [skeleton.LEFT_FOOT, skeleton.RIGHT_FOOT], 2].min(axis=1)
+    assert abs(float(np.median(toes))) < 0.15
+
+
+def test_anchornet_beats_the_mean_hand_baseline_on_unseen_objects(pipeline):
+    errors_net, errors_hand = [], []
+    for seed in range(6):
+        gt = generate_sequence(seed, split="unseen")
+        keyframes = np.array([20, 40, 60, 80, 100])
+        mesh, _ = gt.object_mesh.canonicalised()
+        geometry = pipeline.geometry.get(mesh)
+        text_emb = pipeline.text_encoder.encode([gt.text])
+        from genhoi_core.body import BodySurface
+
+        with torch.no_grad():
+            poses = pipeline.keyframe_object_poses(gt, keyframes, geometry, text_emb,
+                                                   BodySurface(offsets=gt.rest_offsets.astype(np.float64)))
+        truth = gt.object_pos[keyframes]
+        hands = gt.joints[keyframes][:, [skeleton.LEFT_HAND, skeleton.RIGHT_HAND]].mean(axis=1)
+        errors_net.append(np.linalg.norm(poses[:, :3, 3] - truth, axis=1).mean())
+        errors_hand.append(np.linalg.norm(hands - truth, axis=1).mean())
+    assert np.mean(errors_net) < np.mean(errors_hand)
