@@ -21,6 +21,14 @@ def sequence_seed(dataset_seed: int, index: int, split: str) -> int:
     return int.from_bytes(digest[:4], "little")
 
 
+def _init_worker() -> None:
+    # The generator's FK calls are tiny; torch's intra-op threads only fight
+    # the other workers for the cores (about 2x CPU per sequence).
+    import torch
+
+    torch.set_num_threads(1)
+
+
 def _generate(args):
     seed, split = args
     from genhoi_core.data.generator import generate_sequence
@@ -45,7 +53,7 @@ def build_dataset(out_dir: str | os.PathLike, *, num: int, seed: int = 0, split:
     start = time.perf_counter()
     records, shard, shard_index = [], [], 0
     context = mp.get_context("fork") if workers > 1 else None
-    pool = context.Pool(workers) if context else None
+    pool = context.Pool(workers, initializer=_init_worker) if context else None
     try:
         results = pool.imap(_generate, jobs, chunksize=8) if pool else map(_generate, jobs)
         for (job_seed, _), seq in tqdm(zip(jobs, results), total=num, desc=f"build {split}",
