@@ -54,3 +54,14 @@ def test_anchornet_beats_the_mean_hand_baseline_on_unseen_objects(pipeline):
         errors_net.append(np.linalg.norm(poses[:, :3, 3] - truth, axis=1).mean())
         errors_hand.append(np.linalg.norm(hands - truth, axis=1).mean())
     assert np.mean(errors_net) < np.mean(errors_hand)
+
+
+def test_motion_library_retrieves_by_text(pipeline):
+    library = pipeline.motion_library
+    assert library is not None and len(library) == 150
+    for query, word in (("push the table forward", "push"), ("pick up the ball with your right hand", "pick")):
+        index, matched, score = library.nearest(pipeline.text_encoder.encode([query])[0])
+        assert word in matched.lower() and score > 0.5
+    result = pipeline.generate("drag the chair backwards", DEFAULT_WEIGHTS_DIR.parent / "assets" / "objects" / "box.obj",
+                               motion_source="retrieval", seed=0, sampler=SamplerOptions(steps=5))
+    assert result.motion_source == "retrieval" and result.sequence.num_frames == 120
