@@ -11,9 +11,9 @@ YAML in one process (docs/ros.md).
 
 import os
 
-from ament_index_python.packages import get_package_share_directory
+from ament_index_python.packages import PackageNotFoundError, get_package_share_directory
 from launch import LaunchDescription
-from launch.actions import DeclareLaunchArgument
+from launch.actions import DeclareLaunchArgument, OpaqueFunction
 from launch.conditions import IfCondition
 from launch.substitutions import LaunchConfiguration, PythonExpression
 from launch_ros.actions import Node
@@ -28,6 +28,29 @@ def _robot_description(share: str) -> str:
     from genhoi_core.export.ros_layout import urdf_xml
 
     return urdf_xml()
+
+
+# optional nodes: (launch argument that starts it, its package)
+_OPTIONAL = (('use_robot_state_publisher', 'robot_state_publisher'), ('use_rviz', 'rviz2'))
+
+
+def _check_optional_packages(context):
+    """Fail before any process starts when an enabled optional node's package is missing.
+
+    Without this, launch_ros raises only when it reaches that Node, after the
+    generator and replay processes were spawned, and the aborted launch leaves
+    them running as orphans.
+    """
+    for argument, package in _OPTIONAL:
+        if context.launch_configurations[argument].strip().lower() not in ('true', '1'):
+            continue
+        try:
+            get_package_share_directory(package)
+        except PackageNotFoundError:
+            raise RuntimeError(
+                f"{argument} is true but the package '{package}' is not installed: "
+                f"install it or pass {argument}:=false") from None
+    return []
 
 
 def generate_launch_description():
@@ -45,11 +68,12 @@ def generate_launch_description():
         DeclareLaunchArgument(
             'use_robot_state_publisher', default_value='true',
             description='Start robot_state_publisher (TF of the body from /generator/joint_states)'),
+        OpaqueFunction(function=_check_optional_packages),
         Node(
             package='genhoi_ros', executable='generator', name='generator', output='screen',
             # robot_state_publisher publishes /robot_description itself when it runs
             parameters=[params_file, {'publish_robot_description': PythonExpression(
-                ["'", use_robot_state_publisher, "'.lower() != 'true'"])}]),
+                ["'", use_robot_state_publisher, "'.strip().lower() not in ('true', '1')"])}]),
         Node(
             package='genhoi_ros', executable='replay', name='replay', output='screen',
             parameters=[params_file]),

@@ -26,10 +26,16 @@ import launch  # noqa: E402
 import launch_testing.actions  # noqa: E402
 import launch_testing.asserts  # noqa: E402
 import rclpy  # noqa: E402
-from ament_index_python.packages import get_package_share_directory  # noqa: E402
+from ament_index_python.packages import PackageNotFoundError, get_package_share_directory  # noqa: E402
 from launch.actions import IncludeLaunchDescription  # noqa: E402
 from launch.launch_description_sources import PythonLaunchDescriptionSource  # noqa: E402
 from rclpy.action import ActionClient  # noqa: E402
+
+# Run directly with ``launch_test`` no conftest.py isolates the ROS graph: keep this
+# test's nodes off the default domain (and other hosts) unless the caller chose one.
+# Set before rclpy.init and before launch spawns the nodes, which inherit it.
+os.environ.setdefault("ROS_DOMAIN_ID", str(1 + os.getpid() % 100))
+os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
 
 TEST_PARAMS = """\
 generator:
@@ -48,9 +54,15 @@ def generate_test_description():
     params = tempfile.NamedTemporaryFile("w", suffix=".yaml", prefix="genhoi_launch_test_", delete=False)
     with params:
         params.write(TEST_PARAMS)
+    try:  # optional: without it the generator publishes /robot_description itself
+        get_package_share_directory("robot_state_publisher")
+        use_robot_state_publisher = "true"
+    except PackageNotFoundError:
+        use_robot_state_publisher = "false"
     genhoi = IncludeLaunchDescription(
         PythonLaunchDescriptionSource(os.path.join(share, "launch", "genhoi.launch.py")),
-        launch_arguments={"params_file": params.name, "use_rviz": "false"}.items())
+        launch_arguments={"params_file": params.name, "use_rviz": "false",
+                          "use_robot_state_publisher": use_robot_state_publisher}.items())
     return launch.LaunchDescription([genhoi, launch_testing.actions.ReadyToTest()]), {"params_file": params.name}
 
 
