@@ -60,7 +60,7 @@ class SamplerOptions:
     def __post_init__(self):
         if self.name not in SAMPLERS:
             raise OptionsError(f"sampler must be one of {SAMPLERS}, got {self.name!r}")
-        if not isinstance(self.steps, int) or not 1 <= self.steps <= MAX_SAMPLER_STEPS:
+        if isinstance(self.steps, bool) or not isinstance(self.steps, int) or not 1 <= self.steps <= MAX_SAMPLER_STEPS:
             raise OptionsError(f"sampler steps must be an integer in [1, {MAX_SAMPLER_STEPS}], got {self.steps!r}")
         if not 0.0 <= float(self.eta) <= 1.0:
             raise OptionsError(f"eta must be in [0, 1], got {self.eta}")

@@ -149,6 +149,12 @@ class HOISequence:
                              rest_offsets=None, **kwargs) -> "HOISequence":
         """Build a sequence whose joints come from FK of (T, 22, 3, 3) local rotations."""
         offsets = skeleton.REST_OFFSETS if rest_offsets is None else np.asarray(rest_offsets)
+        root_arr, rot_arr = np.asarray(root_pos), np.asarray(local_rot)
+        if root_arr.ndim != 2 or root_arr.shape[1:] != (3,) or rot_arr.ndim != 4 \
+                or rot_arr.shape[1:] != (skeleton.NUM_ROTATED_JOINTS, 3, 3) or rot_arr.shape[0] != root_arr.shape[0]:
+            raise SequenceError(f"from_local_rotations needs root_pos of shape (T, 3) and local_rot of shape "
+                                f"(T, {skeleton.NUM_ROTATED_JOINTS}, 3, 3) with the same T, got {root_arr.shape} "
+                                f"and {rot_arr.shape}")
         joints, _ = skeleton.forward_kinematics(np.asarray(root_pos, np.float64),
                                                 np.asarray(local_rot, np.float64), offsets)
         return cls(joints=joints, local_rot6d=rotations.matrix_to_rot6d(np.asarray(local_rot, np.float64)),
@@ -191,7 +197,13 @@ class HOISequence:
             raise FileFormatError(f"{path} is not a readable .npz file (truncated or corrupt?): {err}") from None
         if "header" not in contents:
             raise FileFormatError(f"{path} has no genhoi header; is it an HOI sequence file?")
-        header = json.loads(str(contents["header"]))
+        try:
+            header = json.loads(str(contents["header"]))
+        except ValueError as err:
+            raise FileFormatError(f"{path} has a corrupt genhoi header (not JSON: {err})") from None
+        if not isinstance(header, dict):
+            raise FileFormatError(f"{path} has a corrupt genhoi header (a JSON {type(header).__name__}, "
+                                  "expected an object)")
         version = header.get("format_version")
         if version != FORMAT_VERSION:
             raise FileFormatError(f"{path} has format version {version}; this genhoi reads version {FORMAT_VERSION}")

@@ -51,6 +51,10 @@ from shape_msgs.msg import Mesh
 from std_msgs.msg import String
 
 LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+# The default service QoS keeps 10 samples: a burst of goals lost requests/responses beyond that
+# (tests/test_reliability.py, 46 of 50 answered). Keep enough for a burst of 128 outstanding goal requests.
+GOAL_SERVICE_QOS = QoSProfile(depth=128, reliability=ReliabilityPolicy.RELIABLE,
+                              durability=DurabilityPolicy.VOLATILE)
 Result = GenerateHOI.Result
 PARAMETERS = [  # (name, default, descriptor); docs/ros.md lists them with units
     ("weights", "", d("Checkpoint directory ('' = genhoi_core/weights); loaded once at start-up", read_only=True)),
@@ -104,7 +108,8 @@ class GeneratorNode(Node):
         self.create_subscription(String, "~/command", self._on_command, 10)
         self._action = ActionServer(self, GenerateHOI, "~/generate", execute_callback=self._execute,
                                     goal_callback=self._on_goal, handle_accepted_callback=self._on_accepted,
-                                    cancel_callback=self._on_cancel, callback_group=ReentrantCallbackGroup())
+                                    cancel_callback=self._on_cancel, callback_group=ReentrantCallbackGroup(),
+                                    goal_service_qos_profile=GOAL_SERVICE_QOS)
         self.get_logger().info(f"genhoi generator ready: weights {weights}, device {self.params.device}, "
                                f"loaded in {time.perf_counter() - start:.1f} s")
 
