@@ -889,8 +889,11 @@ def _clear_free_arms(script: Script, limbs: M.Limbs, obj: LibraryObject, pose: M
     extra = np.zeros((T, 2))
     kernel = np.hanning(9)
     kernel /= kernel.sum()
+    # Only the frames where an arm moves free can need clearing: measure just those.
+    frames = np.flatnonzero(moving.any(axis=1))
     for _ in range(_CLEAR_ITERS):
-        depth = capsule_depth(limbs, pose, script, obj, np.arange(T))  # (T, P)
+        depth = np.full((T, len(body.BODY_PARTS)), -np.inf)
+        depth[frames] = capsule_depth(limbs, pose, script, obj, frames)  # (F, P)
         need = np.zeros((T, 2))
         for side in (0, 1):
             d = depth[:, parts[side]].max(axis=1) + CLEARANCE
