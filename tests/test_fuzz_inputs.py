@@ -83,12 +83,13 @@ def test_two_million_face_limit_is_checked_without_building_a_real_mesh():
         ObjectMesh.from_arrays(BOX.vertices, faces, max_faces=1_000_000)
 
 
-def test_open_and_non_manifold_meshes_are_accepted_as_documented():
-    # genhoi samples surfaces; open surfaces are legal objects (a sheet, a tray), only reported as not watertight.
-    one = ObjectMesh.from_arrays([[0, 0, 0], [0.2, 0, 0], [0, 0.2, 0]], [[0, 1, 2]])
-    assert one.num_faces == 1 and not one.is_watertight
+def test_flat_meshes_are_refused_and_non_manifold_solids_accepted():
+    # One triangle (or any single sheet) has no volume: no mass and no hull to simulate.
+    with pytest.raises(DegenerateMeshError, match="the mesh is flat"):
+        ObjectMesh.from_arrays([[0, 0, 0], [0.2, 0, 0], [0, 0.2, 0]], [[0, 1, 2]])
+    # Non-manifold (three faces on one edge) but not flat: accepted, reported not watertight.
     fan = ObjectMesh.from_arrays([[0, 0, 0], [0.2, 0, 0], [0, 0.2, 0], [0, -0.2, 0], [0, 0, 0.2]],
-                                 [[0, 1, 2], [0, 1, 3], [0, 1, 4]])  # three faces on one edge
+                                 [[0, 1, 2], [0, 1, 3], [0, 1, 4]])
     assert fan.num_faces == 3 and not fan.is_watertight
     assert np.isfinite(fan.sample_surface(64, seed=0)).all()
 

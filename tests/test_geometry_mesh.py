@@ -90,10 +90,10 @@ def test_sha256_ignores_name_and_negative_zero():
     a = ObjectMesh.from_arrays(box.vertices, box.faces, name="a", source_uri="file:///a.obj")
     b = ObjectMesh.from_arrays(box.vertices, box.faces, name="b")
     assert a.sha256 == b.sha256
-    verts = np.array([[0, 0, 0], [0.1, 0, 0], [0, 0.1, 0.0]])
+    verts = np.array([[0, 0, 0], [0.1, 0, 0], [0, 0.1, 0.0], [0, 0, 0.1]])  # a tetrahedron
     negative = verts.copy()
     negative[0] = -0.0
-    faces = [[0, 1, 2]]
+    faces = [[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]]
     assert ObjectMesh.from_arrays(verts, faces).sha256 == ObjectMesh.from_arrays(negative, faces).sha256
     moved = verts + [0.0, 0.0, 1e-9]
     assert ObjectMesh.from_arrays(moved, faces).sha256 != ObjectMesh.from_arrays(verts, faces).sha256
@@ -148,6 +148,8 @@ def test_to_trimesh_round_trip_and_read_only_arrays():
 # ---------------------------------------------------------------------- validation
 
 _TRI = np.array([[0.0, 0.0, 0.0], [0.1, 0.0, 0.0], [0.0, 0.1, 0.0]])  # metres
+_TET = np.array([[0.0, 0.0, 0.0], [0.1, 0.0, 0.0], [0.0, 0.1, 0.0], [0.0, 0.0, 0.1]])  # metres
+_TET_FACES = [[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]]
 
 
 @pytest.mark.parametrize(
@@ -194,15 +196,15 @@ def test_too_many_faces_via_low_max_faces():
 
 
 def test_scale_range_is_overridable():
-    tiny = _TRI * 1e-3
+    tiny = _TET * 1e-3
     with pytest.raises(MeshScaleError):
-        ObjectMesh.from_arrays(tiny, [[0, 1, 2]])
-    mesh = ObjectMesh.from_arrays(tiny, [[0, 1, 2]], min_extent_m=1e-5)
+        ObjectMesh.from_arrays(tiny, _TET_FACES)
+    mesh = ObjectMesh.from_arrays(tiny, _TET_FACES, min_extent_m=1e-5)
     assert mesh.max_extent == pytest.approx(1e-4)
-    huge = _TRI * 100  # 10 m
-    assert ObjectMesh.from_arrays(huge, [[0, 1, 2]], max_extent_m=20.0).max_extent == pytest.approx(10.0)
+    huge = _TET * 100  # 10 m
+    assert ObjectMesh.from_arrays(huge, _TET_FACES, max_extent_m=20.0).max_extent == pytest.approx(10.0)
     with pytest.raises(MeshScaleError, match="above the 3 m maximum"):
-        ObjectMesh.from_arrays(huge, [[0, 1, 2]])
+        ObjectMesh.from_arrays(huge, _TET_FACES)
 
 
 def test_some_degenerate_faces_are_dropped_and_unreferenced_vertices_removed():
@@ -298,8 +300,9 @@ def test_centroid_is_volume_centroid_when_watertight_else_area_centroid():
     assert open_tetra.volume == pytest.approx(0.3**3 / 6)
 
 
-def test_flat_mesh_volume_is_zero():
-    assert ObjectMesh.from_arrays(_TRI, [[0, 1, 2]]).volume == 0.0
+def test_flat_mesh_is_refused():
+    with pytest.raises(DegenerateMeshError, match="the mesh is flat"):
+        ObjectMesh.from_arrays(_TRI, [[0, 1, 2]])
 
 
 def test_flipped_face_is_not_watertight():

@@ -73,6 +73,7 @@ SUPPORTED_SUFFIXES = (".obj", ".stl", ".ply", ".glb", ".off")  # formats read th
 # A face counts as zero-area below this fraction of (largest extent)^2. The float64
 # rounding error of a cross product is ~2e-16 * edge^2, so 1e-14 is safely above
 # noise yet far below any face that carries geometry.
+_FLAT_THICKNESS_FRACTION = 1e-6  # thinnest extent / largest extent below which a mesh is a flat sheet
 _DEGENERATE_AREA_FRACTION = 1e-14
 # Largest |R^T R - I| entry (and |det R - 1|) accepted by `transformed`; unitless.
 _ROTATION_TOLERANCE = 1e-6
@@ -667,6 +668,16 @@ def _validated_arrays(
 
     if not (min_extent_m <= largest <= max_extent_m):
         raise MeshScaleError(_scale_message(label, largest, min_extent_m, max_extent_m))
+    # A flat mesh (one triangle, a single sheet) has no volume: no mass, no convex
+    # hull for MuJoCo, nothing a hand can close around.
+    centred = vertices - vertices.mean(axis=0)
+    thinnest_axis = np.linalg.svd(centred, full_matrices=False)[2][-1]
+    thickness = float(np.ptp(centred @ thinnest_axis))
+    if thickness <= _FLAT_THICKNESS_FRACTION * largest:
+        raise DegenerateMeshError(
+            f"{label}: the mesh is flat ({thickness:.3g} m thick across {_format_length(largest)}); "
+            "genhoi needs a solid object: give the surface a thickness"
+        )
     return vertices, faces, num_dropped
 
 
