@@ -56,5 +56,7 @@ setup(
             "generator = genhoi_ros.generator_node:main",
             "replay = genhoi_ros.replay_node:main",
         ],
+        # `genhoi` subcommands contributed by other packages (genhoi_core never imports ROS).
+        "genhoi.cli": ["bringup = genhoi_ros.cli:add_parser"],
     },
 )

@@ -10,11 +10,13 @@ from __future__ import annotations
 import argparse
 import importlib
 import sys
+from importlib.metadata import entry_points
 
 from genhoi_core import __version__
 from genhoi_core.errors import GenHOIError
 
-_GROUPS = ("generate", "data", "train", "eval", "sim", "bringup")  # modules under genhoi_core.cli
+_GROUPS = ("generate", "data", "train", "eval", "sim")  # modules under genhoi_core.cli
+_PLUGIN_GROUP = "genhoi.cli"  # entry points of other packages (genhoi_ros adds `bringup`)
 
 _DESCRIPTION = """\
 genhoi: text + object mesh -> 4D human-object interaction (GenHOI), checked in MuJoCo.
@@ -40,6 +42,13 @@ def build_parser() -> argparse.ArgumentParser:
                 raise
             continue  # that part of genhoi is not built in this checkout
         module.add_parser(subparsers)
+    for entry in sorted(entry_points(group=_PLUGIN_GROUP), key=lambda e: e.name):
+        try:
+            add = entry.load()
+        except ImportError as err:  # the plugin's package is broken or half-installed
+            print(f"genhoi: skipping subcommand {entry.name!r}: {err}", file=sys.stderr)
+            continue
+        add(subparsers)
     return parser
 
 

@@ -1,7 +1,8 @@
 """``genhoi bringup``: the ROS 2 generator + replay nodes in one process, without ``launch``.
 
-rclpy and genhoi_ros are imported only when the subcommand runs, so the rest of
-the CLI (and genhoi_core) never needs ROS.
+This is a ``genhoi.cli`` entry-point plugin (setup.py): genhoi_core's CLI finds
+it through package metadata and never imports ROS code itself. rclpy is only
+imported when the subcommand runs.
 """
 
 from __future__ import annotations
