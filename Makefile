@@ -21,10 +21,7 @@ test: bootstrap
 	exit $$rc
 
 demo: bootstrap
-	@if [ ! -e genhoi_core/cli.py ] && [ ! -e genhoi_core/cli/generate.py ]; then \
-		echo "generator not built yet"; exit 0; \
-	fi; \
-	if [ ! -f "$(DEMO_OBJECT)" ]; then \
+	@if [ ! -f "$(DEMO_OBJECT)" ]; then \
 		echo "make demo: object mesh $(DEMO_OBJECT) not found (set DEMO_OBJECT=path/to/mesh.obj)" >&2; exit 1; \
 	fi; \
 	$(VENV)/bin/genhoi generate "$(DEMO_TEXT)" --object "$(DEMO_OBJECT)" --out "$(DEMO_OUT)" --seed 0
