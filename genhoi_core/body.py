@@ -145,12 +145,17 @@ class BodySurface:
         points = joints_t[..., driver, :] + (rot_t[..., driver, :, :] @ local[..., None])[..., 0]
         return points.numpy() if is_numpy else points
 
-    def pose_sequence(self, sequence) -> np.ndarray:
-        """(T, N, 3) surface points of an HOISequence (rotations from its 6D channels)."""
-        local_rot = rotations.rot6d_to_matrix(sequence.local_rot6d.astype(np.float64))
-        _, global_rot = skeleton.forward_kinematics(sequence.root_pos.astype(np.float64), local_rot,
+    def pose_frames(self, sequence, frames) -> tuple[np.ndarray, np.ndarray]:
+        """Surface points (F, N, 3) and global joint rotations (F, 22, 3, 3) of an
+        HOISequence at ``frames`` (rotations from its 6D channels), float64."""
+        local_rot = rotations.rot6d_to_matrix(sequence.local_rot6d[frames].astype(np.float64))
+        _, global_rot = skeleton.forward_kinematics(sequence.root_pos[frames].astype(np.float64), local_rot,
                                                     sequence.rest_offsets.astype(np.float64))
-        return self.pose(sequence.joints.astype(np.float64), global_rot).astype(np.float32)
+        return self.pose(sequence.joints[frames].astype(np.float64), global_rot), global_rot
+
+    def pose_sequence(self, sequence) -> np.ndarray:
+        """(T, N, 3) surface points of every frame of an HOISequence, float32."""
+        return self.pose_frames(sequence, slice(None))[0].astype(np.float32)
 
 
 def _sample_capsule(a: np.ndarray, b: np.ndarray, radius: float, count: int, rng) -> np.ndarray:

@@ -216,10 +216,7 @@ class GenHOIPipeline:
     @torch.no_grad()
     def keyframe_object_poses(self, window: HOISequence, keyframes, geometry, text_emb, surface) -> np.ndarray:
         """(K, 4, 4) world object poses at ``keyframes`` of ``window`` from AnchorNet."""
-        local = rotations.rot6d_to_matrix(window.local_rot6d[keyframes].astype(np.float64))
-        _, global_rot = skeleton.forward_kinematics(window.root_pos[keyframes].astype(np.float64), local,
-                                                    window.rest_offsets.astype(np.float64))
-        human_world = surface.pose(window.joints[keyframes].astype(np.float64), global_rot)
+        human_world, global_rot = surface.pose_frames(window, keyframes)
         frames = [rep.CanonicalFrame.from_pelvis(window.root_pos[k].astype(np.float64), global_rot[i, 0])
                   for i, k in enumerate(keyframes)]
         human = np.stack([f.to_canonical_points(h) for f, h in zip(frames, human_world)])
@@ -250,10 +247,7 @@ class GenHOIPipeline:
         kf = torch.as_tensor(keyframes, device=self.device)[None]
         cond_args = {"text_emb": text_emb, "bps": geometry.bps.reshape(1, -1).to(self.device)}
         if model.config.contact_aware:
-            local = rotations.rot6d_to_matrix(window.local_rot6d[keyframes].astype(np.float64))
-            _, global_rot = skeleton.forward_kinematics(window.root_pos[keyframes].astype(np.float64), local,
-                                                        window.rest_offsets.astype(np.float64))
-            human = frame.to_canonical_points(surface.pose(window.joints[keyframes].astype(np.float64), global_rot))
+            human = frame.to_canonical_points(surface.pose_frames(window, keyframes)[0])
             ca = geometry.ca_points.double().numpy()
             obj = np.einsum("kij,mj->kmi", obj_rot_c, ca) + obj_pos_c[:, None]
             points = contact_point_set(torch.as_tensor(human, dtype=torch.float32),

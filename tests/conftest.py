@@ -46,3 +46,24 @@ def ros_context():
         yield context
     finally:
         context.try_shutdown()
+
+
+@pytest.fixture(scope="session")
+def data_dir(tmp_path_factory):
+    """6 generated sequences + a random text-embedding cache (so MiniLM is never loaded)."""
+    import json
+
+    import torch
+    from safetensors.torch import save_file
+
+    from genhoi_core.data.build import build_dataset
+    from genhoi_core.data.store import HOIStore
+
+    path = tmp_path_factory.mktemp("tiny_data")
+    build_dataset(path, num=6, seed=0, workers=1, progress=False)
+    texts = HOIStore(path).all_texts()
+    emb = torch.nn.functional.normalize(torch.randn(len(texts), 384, generator=torch.Generator().manual_seed(0)),
+                                        dim=-1)
+    save_file({"embeddings": emb}, str(path / "text_embeddings_minilm.safetensors"),
+              metadata={"texts": json.dumps(texts), "encoder": "minilm"})
+    return path

@@ -13,7 +13,6 @@ from scipy.spatial import cKDTree
 from genhoi_core.errors import GenHOIError
 from genhoi_core.geometry import bps, sdf
 from genhoi_core.geometry.bps import bps_distances, bps_encode, default_basis, make_basis
-from genhoi_core.geometry.mesh import ObjectMesh
 from genhoi_core.geometry.sdf import closest_points_on_mesh, signed_distance, winding_number
 
 # ---------------------------------------------------------------------- references

@@ -5,7 +5,6 @@ import numpy as np
 import pytest
 
 from genhoi_core.data import INTERACTIONS, generate_sequence, physical_checks
-from genhoi_core.data import generator as G
 from genhoi_core.sequence import HOISequence
 
 # (interaction, seed, split): 2 per interaction, unseen and cross-dataset objects included.

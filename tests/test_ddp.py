@@ -8,7 +8,6 @@ and the ``genhoi train`` CLI.
 
 from __future__ import annotations
 
-import importlib.util
 import json
 import os
 import socket
@@ -17,9 +16,8 @@ import sys
 import textwrap
 from pathlib import Path
 
-import pytest
 import torch
-from safetensors.torch import load_file, save_file
+from safetensors.torch import load_file
 
 REPO = Path(__file__).resolve().parents[1]
 TIMEOUT_S = 120
@@ -56,23 +54,6 @@ def _env(rank: int | None, port: int) -> dict[str, str]:
     if rank is not None:
         env.update({"RANK": str(rank), "LOCAL_RANK": str(rank), "WORLD_SIZE": "2", "LOCAL_WORLD_SIZE": "2"})
     return env
-
-
-@pytest.fixture(scope="module")
-def data_dir(tmp_path_factory):
-    if importlib.util.find_spec("genhoi_core.data.generator") is None:
-        pytest.skip("genhoi_core.data.generator is not in this checkout yet")
-    from genhoi_core.data.build import build_dataset
-    from genhoi_core.data.store import HOIStore
-
-    path = tmp_path_factory.mktemp("ddp_data")
-    build_dataset(path, num=6, seed=0, workers=1, progress=False)
-    texts = HOIStore(path).all_texts()
-    emb = torch.randn(len(texts), 384, generator=torch.Generator().manual_seed(0))
-    emb = torch.nn.functional.normalize(emb, dim=-1)
-    save_file({"embeddings": emb}, str(path / "text_embeddings_minilm.safetensors"),
-              metadata={"texts": json.dumps(texts), "encoder": "minilm"})
-    return path
 
 
 def _wait(procs, what):

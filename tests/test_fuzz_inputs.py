@@ -22,7 +22,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from genhoi_core import skeleton
-from genhoi_core.errors import (DegenerateMeshError, EmptyMeshError, FileFormatError, GenHOIError, MeshError,
+from genhoi_core.errors import (DegenerateMeshError, EmptyMeshError, FileFormatError, MeshError,
                                 MeshScaleError, MeshTooLargeError, NonFiniteMeshError, SequenceError, WeightsError)
 from genhoi_core.geometry.mesh import ObjectMesh
 from genhoi_core.pipeline import SamplerOptions

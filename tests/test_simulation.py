@@ -5,7 +5,6 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import re
 import warnings
 from dataclasses import fields
 from pathlib import Path
@@ -324,3 +323,14 @@ def test_synthetic_ground_truth_is_plausible():
         seq = generate_sequence(seed)
         report = check_plausibility(seq)
         assert report.plausible, (seed, seq.text, report.reasons)
+
+
+def test_video_matplotlib_fallback_shows_every_requested_frame(tmp_path):
+    import imageio.v3 as iio
+
+    from genhoi_core.simulation.render import render_video
+
+    out = tmp_path / "m.gif"
+    assert render_video(_held_box_sequence(num_frames=6), out, max_frames=3, width=96, height=72,
+                        backend="matplotlib") == "matplotlib"
+    assert iio.imread(out, index=None).shape[:3] == (3, 72, 96)

@@ -2,12 +2,10 @@
 
 from __future__ import annotations
 
-import importlib.util
 import json
 
 import pytest
 import torch
-from safetensors.torch import save_file
 
 from genhoi_core.errors import GenHOIError, WeightsError
 from genhoi_core.models import anchornet as anchornet_module
@@ -36,27 +34,6 @@ def tiny_anchor() -> AnchorNetConfig:
     return AnchorNetConfig(feature_dim=16, hidden_dim=32, pointnet="tiny", local_points=256)
 
 FAST = dict(progress=False, log_every=2, save_every=1000)
-
-
-def build_tiny_dataset(path):
-    """6 generated sequences + a random text-embedding cache (so MiniLM is never loaded)."""
-    if importlib.util.find_spec("genhoi_core.data.generator") is None:
-        pytest.skip("genhoi_core.data.generator is not in this checkout yet")
-    from genhoi_core.data.build import build_dataset
-    from genhoi_core.data.store import HOIStore
-
-    build_dataset(path, num=6, seed=0, workers=1, progress=False)
-    texts = HOIStore(path).all_texts()
-    emb = torch.randn(len(texts), 384, generator=torch.Generator().manual_seed(0))
-    emb = torch.nn.functional.normalize(emb, dim=-1)
-    save_file({"embeddings": emb}, str(path / "text_embeddings_minilm.safetensors"),
-              metadata={"texts": json.dumps(texts), "encoder": "minilm"})
-    return path
-
-
-@pytest.fixture(scope="session")
-def data_dir(tmp_path_factory):
-    return build_tiny_dataset(tmp_path_factory.mktemp("tiny_data"))
 
 
 @pytest.fixture(autouse=True)

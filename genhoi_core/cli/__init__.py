@@ -25,7 +25,7 @@ genhoi: text + object mesh -> 4D human-object interaction (GenHOI), checked in M
   genhoi sim check out/sequence.npz --json report.json
   genhoi data build --out data/ --num 5000 --seed 0
   genhoi train anchornet --data data/ --config small
-  genhoi eval --quick --out eval/
+  genhoi eval anchornet --train data/ --split unseen=data_unseen/ --out eval/
 """
 
 

@@ -124,10 +124,7 @@ class _SequenceCache:
 
     def posed_surface(self, seq, frames) -> np.ndarray:
         """(len(frames), N, 3) human surface points of ``seq`` at ``frames``, world frame."""
-        local = rotations.rot6d_to_matrix(seq.local_rot6d[frames].astype(np.float64))
-        _, global_rot = skeleton.forward_kinematics(seq.root_pos[frames].astype(np.float64), local,
-                                                    seq.rest_offsets.astype(np.float64))
-        return self.surface(seq).pose(seq.joints[frames].astype(np.float64), global_rot)
+        return self.surface(seq).pose_frames(seq, frames)[0]
 
     def surface(self, seq) -> BodySurface:
         key = seq.rest_offsets.tobytes()

@@ -19,15 +19,14 @@ facing +x, z up), metres.
 
 from __future__ import annotations
 
-import json
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 
 import torch
 from torch import nn
 
 from genhoi_core.errors import GenHOIError
 from genhoi_core.geometry.pointops import index_points, knn
-from genhoi_core.models.layers import mlp
+from genhoi_core.models.layers import JsonConfig, mlp
 from genhoi_core.nn.kabsch import kabsch
 from genhoi_core.nn.pointnet2 import CPU_MSG, PAPER_MSG, SMALL_MSG, PointNet2Encoder
 
@@ -35,7 +34,7 @@ POINTNET_CONFIGS = {"cpu": CPU_MSG, "small": SMALL_MSG, "paper": PAPER_MSG}
 
 
 @dataclass
-class AnchorNetConfig:
+class AnchorNetConfig(JsonConfig):
     """Architecture and loss weights. Saved as JSON beside the weights."""
 
     feature_dim: int = 128
@@ -61,12 +60,6 @@ class AnchorNetConfig:
     def paper(cls, **overrides) -> "AnchorNetConfig":
         return cls(**{"feature_dim": 512, "hidden_dim": 512, "pointnet": "paper", **overrides})
 
-    def to_json(self) -> str:
-        return json.dumps(asdict(self), indent=2, sort_keys=True)
-
-    @classmethod
-    def from_json(cls, text: str) -> "AnchorNetConfig":
-        return cls(**json.loads(text))
 
 
 class AnchorNet(nn.Module):

@@ -20,15 +20,14 @@ also the text-conditioned human-motion prior of the pipeline.
 
 from __future__ import annotations
 
-import json
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field
 
 import torch
 from torch import nn
 
 from genhoi_core import representation as rep
 from genhoi_core.data.dataset import CA_HUMAN_POINTS, CA_OBJECT_POINTS, POINT_SAMPLINGS
-from genhoi_core.models.layers import FusionBlock, mlp, sinusoidal_embedding
+from genhoi_core.models.layers import FusionBlock, JsonConfig, mlp, sinusoidal_embedding
 from genhoi_core.nn.pointnet2 import CPU_MSG, PAPER_MSG, SMALL_MSG, PointNet2Encoder
 
 FUSIONS = ("cross_attention", "additive")
@@ -37,7 +36,7 @@ COND_DIM = rep.HUMAN.stop - rep.HUMAN.start + rep.OBJECT.stop - rep.OBJECT.start
 
 
 @dataclass
-class ContactDMConfig:
+class ContactDMConfig(JsonConfig):
     """Architecture of the denoiser. Saved as JSON beside the weights."""
 
     d_model: int = 128
@@ -83,12 +82,6 @@ class ContactDMConfig:
     def without_contact_awareness(cls, **overrides) -> "ContactDMConfig":
         return cls(**{"contact_aware": False, "keyframe_poses": False, **overrides})
 
-    def to_json(self) -> str:
-        return json.dumps(asdict(self), indent=2, sort_keys=True)
-
-    @classmethod
-    def from_json(cls, text: str) -> "ContactDMConfig":
-        return cls(**json.loads(text))
 
 
 class ContactAwareEncoder(nn.Module):

@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import json
 import math
+from dataclasses import asdict
 
 import torch
 from torch import nn
@@ -49,3 +51,14 @@ class FusionBlock(nn.Module):
             kv = self.norm_context(context)
             tokens = tokens + self.dropout(self.cross_attn(q, kv, kv, need_weights=False)[0])
         return tokens + self.dropout(self.ff(self.norm_ff(tokens)))
+
+
+class JsonConfig:
+    """Mixin for model-config dataclasses: the JSON saved beside the weights."""
+
+    def to_json(self) -> str:
+        return json.dumps(asdict(self), indent=2, sort_keys=True)
+
+    @classmethod
+    def from_json(cls, text: str):
+        return cls(**json.loads(text))

@@ -6,20 +6,20 @@ trajectory -- and writes ``.gif`` (imageio + Pillow) or ``.mp4`` (needs the
 ``imageio-ffmpeg`` plugin, not in genhoi's requirements).
 
 Backends, first that works: MuJoCo offscreen rendering with an EGL context, then
-OSMesa (or only the one named by ``$MUJOCO_GL``); if no OpenGL is available a
-matplotlib 3D line drawing of the skeleton and the object's bounding box.
+OSMesa (or only the one named by ``$MUJOCO_GL``); without OpenGL,
+the matplotlib renderer of genhoi_core.export.render (skeleton and object mesh).
 """
 
 from __future__ import annotations
 
 import os
 import warnings
+from dataclasses import replace
 from pathlib import Path
 
 import mujoco
 import numpy as np
 
-from genhoi_core import skeleton
 from genhoi_core.errors import GenHOIError
 from genhoi_core.simulation import model as sim_model
 from genhoi_core.rotations import matrix_to_quat_xyzw, quat_xyzw_to_wxyz
@@ -97,39 +97,6 @@ def _mujoco_frames(seq, sim, object_pos, object_quat, indices, width, height) ->
         ctx.free()
 
 
-def _matplotlib_frames(seq, vertices, object_pos, object_rot, indices, width, height) -> list[np.ndarray]:
-    import matplotlib
-
-    matplotlib.use("Agg", force=False)
-    import matplotlib.pyplot as plt
-
-    lo, hi = vertices.min(0), vertices.max(0)
-    corners = np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])])
-    edges = [(a, b) for a in range(8) for b in range(a + 1, 8) if bin(a ^ b).count("1") == 1]
-    joints = np.asarray(seq.joints)
-    centre = joints[:, 0].mean(0)
-    fig = plt.figure(figsize=(width / 100, height / 100), dpi=100)
-    ax = fig.add_subplot(projection="3d")
-    frames = []
-    for t in indices:
-        ax.cla()
-        for j, parent in enumerate(skeleton.PARENTS):
-            if parent >= 0:
-                seg = joints[t, [parent, j]]
-                ax.plot(seg[:, 0], seg[:, 1], seg[:, 2], color="tab:orange", lw=2)
-        box = corners @ object_rot[t].T + object_pos[t]
-        for a, b in edges:
-            ax.plot(*box[[a, b]].T, color="tab:blue", lw=1.5)
-        ax.set_xlim(centre[0] - 1, centre[0] + 1)
-        ax.set_ylim(centre[1] - 1, centre[1] + 1)
-        ax.set_zlim(0, 2)
-        ax.set_title(f"frame {t}", fontsize=8)
-        fig.canvas.draw()
-        frames.append(np.asarray(fig.canvas.buffer_rgba())[..., :3].copy())
-    plt.close(fig)
-    return frames
-
-
 def render_video(seq, path, *, trace=None, mesh=None, width: int = 320, height: int = 240,
                  max_frames: int = DEFAULT_MAX_FRAMES, backend: str = "auto") -> str:
     """Write a video of ``seq`` to ``path`` (.gif or .mp4); returns the backend used.
@@ -163,8 +130,12 @@ def render_video(seq, path, *, trace=None, mesh=None, width: int = 320, height: 
             warnings.warn(f"MuJoCo offscreen rendering unavailable ({err}); drawing with matplotlib",
                           RuntimeWarning, stacklevel=2)
     if frames is None:
-        frames = _matplotlib_frames(seq, sim.physics.vertices, object_pos, object_rot, indices, width, height)
-        used = "matplotlib"
+        # The project's one matplotlib renderer, shown the simulated object trajectory.
+        from genhoi_core.export.render import render_gif
+
+        shown = replace(seq, object_pos=object_pos, object_rot=object_rot, metadata=dict(seq.metadata))
+        render_gif(shown, path, stride=max(1, seq.num_frames // len(indices)), size_px=(width, height))
+        return "matplotlib"
     fps = seq.fps * len(indices) / seq.num_frames
     try:
         if path.suffix.lower() == ".gif":
