@@ -56,6 +56,10 @@ class SamplerOptions:
     steps: int = 50  # DDIM steps; DDPM always runs all 1000
     eta: float = 0.0  # DDIM stochasticity
     guidance: GuidanceConfig = field(default_factory=GuidanceConfig)
+    # Replace the human and object rows of x0_hat at the keyframes with the stage-1
+    # keyframe poses at every step (inpainting, as MDM/CHOIS do for known frames): the
+    # masked pose channels alone only condition the denoiser, they do not bind it.
+    keyframe_imputation: bool = True
 
     def __post_init__(self):
         if self.name not in SAMPLERS:
@@ -119,6 +123,16 @@ class GenHOIPipeline:
         library = MotionLibrary.load(root / "motion_library.npz") if (root / "motion_library.npz").exists() else None
         return cls(anchornet=anchornet, contactdm=contactdm, contactdm_normalizer=dm_extras["normalizer"],
                    prior=prior, prior_normalizer=prior_norm, motion_library=library, device=device)
+
+    def with_contactdm(self, checkpoint_dir: str | os.PathLike) -> "GenHOIPipeline":
+        """This pipeline with another ContactDM checkpoint (the ablations); the rest is shared."""
+        from genhoi_core.training.checkpoint import load_model
+
+        contactdm, _, extras = load_model(checkpoint_dir, kind="contactdm")
+        return GenHOIPipeline(anchornet=self.anchornet, contactdm=contactdm, contactdm_normalizer=extras["normalizer"],
+                              prior=self.prior, prior_normalizer=self.prior_normalizer,
+                              text_encoder=self.text_encoder, motion_library=self.motion_library,
+                              device=str(self.device))
 
     # -- public API ----------------------------------------------------------
 
@@ -259,18 +273,25 @@ class GenHOIPipeline:
         known_x0 = None
         if known is not None:
             known_x0 = normalizer.normalize(torch.as_tensor(rep.sequence_to_features(known, frame)))
+        keyframe_x0 = None
+        if sampler.keyframe_imputation:
+            keyframe_x0 = (torch.as_tensor(keyframes), normalizer.normalize(features)[keyframes])
         x = self._sample(model, normalizer, cond_args, generator, sampler, callback, known_x0,
-                         geometry.ca_points, stage="diffusion")
+                         geometry.ca_points, stage="diffusion", keyframe_x0=keyframe_x0)
         return rep.features_to_sequence(normalizer.denormalize(x[0]), frame, fps=window.fps, text=text,
                                         object_mesh=mesh, object_mesh_uri=mesh.source_uri,
                                         object_mesh_sha256=mesh.sha256, rest_offsets=window.rest_offsets)
 
-    def _sample(self, model, normalizer, cond_args, generator, sampler, callback, known_x0, object_points, *, stage):
+    def _sample(self, model, normalizer, cond_args, generator, sampler, callback, known_x0, object_points, *, stage,
+                keyframe_x0=None):
         with torch.no_grad():
             cond = model.encode_conditions(**cond_args)
 
         def denoise(x_t, t):
             x0 = model(x_t, t, cond)
+            if keyframe_x0 is not None:
+                rows, values = keyframe_x0
+                x0[:, rows, : rep.OBJECT.stop] = values[:, : rep.OBJECT.stop].to(x0)
             if known_x0 is not None:  # x0 replacement keeps the overlap equal to the previous window
                 x0[:, :WINDOW_OVERLAP] = known_x0.to(x0)
             return x0

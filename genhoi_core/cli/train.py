@@ -135,6 +135,9 @@ def add_parser(subparsers) -> None:
         p.add_argument("--device", default="cpu", choices=("cpu", "cuda"),
                        help="compute device; under torchrun 'cuda' uses GPU LOCAL_RANK (default: cpu)")
         if kind != "anchornet":
+            p.add_argument("--object-loss-weight", type=_positive_float, default=None, metavar="W",
+                           help="L1 weight of the 9 object channels relative to the 208 human/contact channels "
+                                "(default: training.contactdm.OBJECT_LOSS_WEIGHT = 10; 1 is the plain CHOIS mean)")
             p.add_argument("--ema-decay", type=_unit_float, default=0.995, metavar="D",
                            help="EMA decay of the inference weights, per EMA update (every 10 steps) "
                                 "(default: 0.995)")
@@ -225,7 +228,9 @@ def run(args) -> int:
     else:
         from genhoi_core.training.contactdm import train_contactdm
 
-        result = train_contactdm(args.data, out, config=config, ema_decay=args.ema_decay, kind=args.kind, **common)
+        result = train_contactdm(args.data, out, config=config, ema_decay=args.ema_decay, kind=args.kind,
+                                 **({"object_loss_weight": args.object_loss_weight}
+                                    if args.object_loss_weight is not None else {}), **common)
     import os
 
     if int(os.environ.get("RANK", "0")) == 0:

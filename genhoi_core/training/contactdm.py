@@ -17,8 +17,10 @@ import os
 import time
 from pathlib import Path
 
+import torch
 from torch import nn
 
+from genhoi_core import representation as rep
 from genhoi_core.diffusion import NoiseSchedule, diffusion_loss
 from genhoi_core.errors import GenHOIError
 from genhoi_core.models.contactdm import ContactDM, ContactDMConfig
@@ -41,10 +43,25 @@ CONTACTDM_VARIANTS = {
 }
 
 
+#: Loss weight of the object channels relative to the human and contact channels.
+OBJECT_LOSS_WEIGHT = 10.0
+
+
 def apply_variant(config: ContactDMConfig, variant: str) -> ContactDMConfig:
     if variant not in CONTACTDM_VARIANTS:
         raise GenHOIError(f"unknown ContactDM variant {variant!r}; valid: {', '.join(CONTACTDM_VARIANTS)}")
     return dataclasses.replace(config, **CONTACTDM_VARIANTS[variant])
+
+
+def channel_weights(object_loss_weight: float) -> torch.Tensor:
+    """(1, 1, 217) loss weights: 1 everywhere, ``object_loss_weight`` on the 9 object channels.
+
+    An unweighted mean gives the object 9 of 217 channels (4 %), so the denoiser can
+    ignore the object trajectory at little cost; the weight restores its share.
+    """
+    weights = torch.ones(1, 1, rep.FEATURE_DIM)
+    weights[..., rep.OBJECT] = object_loss_weight
+    return weights
 
 
 class ContactDMLoss(nn.Module):
@@ -54,11 +71,14 @@ class ContactDMLoss(nn.Module):
     condition encoders and the denoiser in the same forward pass.
     """
 
-    def __init__(self, network: ContactDM, schedule: NoiseSchedule, *, loss: str = "l1"):
+    def __init__(self, network: ContactDM, schedule: NoiseSchedule, *, loss: str = "l1",
+                 object_loss_weight: float = 1.0):
         super().__init__()
+        assert object_loss_weight > 0, f"object_loss_weight must be > 0, got {object_loss_weight}"
         self.network = network
         self.schedule = schedule  # q_sample moves its coefficients to the data's device
         self.loss_type = loss
+        self.register_buffer("weights", channel_weights(object_loss_weight), persistent=False)
 
     def conditions(self, batch):
         cfg = self.network.config
@@ -70,7 +90,7 @@ class ContactDMLoss(nn.Module):
     def forward(self, batch, generator=None):
         cond = self.conditions(batch)
         loss = diffusion_loss(lambda x_t, t: self.network(x_t, t, cond), batch["x0"], self.schedule,
-                              generator=generator, loss=self.loss_type)
+                              generator=generator, loss=self.loss_type, mask=self.weights)
         return loss, {self.loss_type: float(loss.detach())}
 
 
@@ -111,7 +131,8 @@ def train_contactdm(data_dir: str | os.PathLike, out_dir: str | os.PathLike, *, 
                     ema_decay: float = 0.995, ema_start_step: int | None = None, ema_update_every: int = 10,
                     max_minutes: float | None = None,
                     device: str = "cpu", weight_decay: float = 0.0, num_workers: int = 0,
-                    command_line: str | None = None, kind: str = "contactdm") -> TrainResult:
+                    command_line: str | None = None, kind: str = "contactdm",
+                    object_loss_weight: float = OBJECT_LOSS_WEIGHT) -> TrainResult:
     """Train ContactDM on a dataset built by ``genhoi data build``; checkpoints go to ``out_dir``.
 
     ``steps`` is the total number of optimiser steps (also when resuming);
@@ -133,14 +154,16 @@ def train_contactdm(data_dir: str | os.PathLike, out_dir: str | os.PathLike, *, 
         store, dataset = _build_dataset(data_dir, config, dist, normalizer)
         seed_everything(seed)  # the same initial weights on every rank
         network = ContactDM(config)
-        loss_module = ContactDMLoss(network, NoiseSchedule.cosine(config.num_timesteps))
+        loss_module = ContactDMLoss(network, NoiseSchedule.cosine(config.num_timesteps),
+                                    object_loss_weight=object_loss_weight)
         return run_training(kind=kind, out_dir=out_dir, loss_module=loss_module, config=config, dataset=dataset,
                             options=options, dist=dist, ema_decay=ema_decay, ema_start_step=ema_start_step,
                             ema_every=ema_update_every,
                             normalizer=dataset.normalizer,
                             extra={"data": data_summary(store),
                                    "diffusion": {"num_timesteps": config.num_timesteps, "schedule": "cosine",
-                                                 "prediction": "x0", "loss": "l1"}})
+                                                 "prediction": "x0", "loss": "l1",
+                                                 "object_loss_weight": object_loss_weight}})
     finally:
         cleanup_distributed(dist)
 
