@@ -71,6 +71,22 @@ def test_given_motion_is_followed_at_keyframes(pipeline, box):
     assert np.allclose(result.keyframe_object_poses[:, :3, 3], [1.0, 2.0, 0.15])
 
 
+def test_keyframe_imputation_puts_the_object_at_its_keyframe_poses(pipeline, box):
+    # An untrained denoiser ignores its keyframe inputs; imputation must still pin them.
+    motion = pipeline.generate("walk", box, seed=2, sampler=FAST).sequence
+    poses = np.tile(np.eye(4), (5, 1, 1))
+    poses[:, :3, 3] = motion.root_pos[[20, 40, 60, 80, 100]] + [0.4, 0.0, 0.0]
+    no_guidance = SamplerOptions(steps=6, guidance=GuidanceConfig(enabled=False))
+    pinned = pipeline.generate("lift the box", box, motion=motion, seed=2, sampler=no_guidance,
+                               keyframe_object_poses=poses).sequence
+    assert np.allclose(pinned.object_pos[[20, 40, 60, 80, 100]], poses[:, :3, 3], atol=1e-3)
+    assert np.allclose(pinned.object_rot[[20, 40, 60, 80, 100]], np.eye(3), atol=1e-3)
+    free = pipeline.generate("lift the box", box, motion=motion, seed=2, keyframe_object_poses=poses,
+                             sampler=SamplerOptions(steps=6, guidance=GuidanceConfig(enabled=False),
+                                                    keyframe_imputation=False)).sequence
+    assert np.abs(free.object_pos[[20, 40, 60, 80, 100]] - poses[:, :3, 3]).max() > 0.05
+
+
 @pytest.mark.parametrize("kwargs,error,message", [
     ({"text": ""}, TextError, "text is empty"),
     ({"num_frames": 0}, OptionsError, r"num_frames must be an integer in \[1, 1800\]"),

@@ -318,3 +318,13 @@ def test_cli_trains_the_prior_from_a_config_file(data_dir, tmp_path, capsys):
         main(["train", "contactdm", "--help"])
     assert exit_info.value.code == 0
     assert "--variant" in capsys.readouterr().out
+
+
+def test_object_channels_are_weighted_in_the_contactdm_loss():
+    from genhoi_core import representation as rep
+    from genhoi_core.training.contactdm import channel_weights
+
+    weights = channel_weights(10.0)
+    assert weights.shape == (1, 1, rep.FEATURE_DIM)
+    assert torch.all(weights[..., rep.OBJECT] == 10.0)
+    assert torch.all(weights[..., rep.HUMAN] == 1.0) and torch.all(weights[..., rep.CONTACTS] == 1.0)
