@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import argparse
 import json
 from pathlib import Path
 
@@ -19,6 +20,10 @@ def add_parser(subparsers) -> None:
     build.add_argument("--split", choices=("seen", "unseen", "cross_dataset"), default="seen",
                        help="object split (default seen)")
     build.add_argument("--workers", type=int, default=None, help="processes (default: all cores)")
+    build.add_argument("--static-poses", type=_non_negative, default=0, metavar="N",
+                       help="also write N static single-frame 3D HOI poses (holds, crouches, push poses, "
+                            "no-contact negatives) for stage 1; `genhoi train anchornet` uses them with the "
+                            "10 fps frames (default 0: none)")
     build.set_defaults(func=_build)
     show = commands.add_parser("show", help="render a sequence (.npz) to an animated GIF",
                                description="Render body and object of a sequence file to a GIF.")
@@ -28,14 +33,26 @@ def add_parser(subparsers) -> None:
     show.set_defaults(func=_show)
 
 
+def _non_negative(value: str) -> int:
+    number = int(value)
+    if number < 0:
+        raise argparse.ArgumentTypeError(f"must be >= 0, got {number}")
+    return number
+
+
 def _build(args) -> int:
     from genhoi_core.data.build import build_dataset
 
-    manifest = build_dataset(args.out, num=args.num, seed=args.seed, split=args.split, workers=args.workers)
+    manifest = build_dataset(args.out, num=args.num, seed=args.seed, split=args.split, workers=args.workers,
+                             static_poses=args.static_poses)
     rate = manifest["num_sequences"] / max(manifest["build_seconds"], 1e-9)
     print(json.dumps(manifest, indent=2))
-    print(f"{manifest['num_sequences']} sequences in {manifest['build_seconds']:.1f} s "
-          f"({rate:.1f} seq/s, {manifest['workers']} workers)")
+    if manifest["num_static_poses"]:  # the rate would mix sequences and (much cheaper) static poses
+        print(f"{manifest['num_sequences']} sequences + {manifest['num_static_poses']} static poses in "
+              f"{manifest['build_seconds']:.1f} s ({manifest['workers']} workers)")
+    else:
+        print(f"{manifest['num_sequences']} sequences in {manifest['build_seconds']:.1f} s "
+              f"({rate:.1f} seq/s, {manifest['workers']} workers)")
     return 0
 
 

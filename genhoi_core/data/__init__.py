@@ -5,6 +5,7 @@ package generates (docs/data.md)::
 
     from genhoi_core.data import generate_sequence, INTERACTIONS
     seq = generate_sequence(7, interaction="push", split="seen")  # -> HOISequence
+    pose = generate_static_pose(7, kind="hold")  # -> one-frame HOISequence (static 3D HOI)
 """
 
 from genhoi_core.data.generator import (GenerationError, foot_sliding, generate_sequence,  # noqa: F401
@@ -12,6 +13,8 @@ from genhoi_core.data.generator import (GenerationError, foot_sliding, generate_
 from genhoi_core.data.interactions import INTERACTIONS  # noqa: F401
 from genhoi_core.data.objects import (SPLITS, LibraryObject, get_object, sample_object,  # noqa: F401
                                       split_object_names)
+from genhoi_core.data.static_poses import STATIC_KINDS, generate_static_pose  # noqa: F401
 
-__all__ = ["INTERACTIONS", "SPLITS", "GenerationError", "LibraryObject", "foot_sliding", "generate_sequence",
-           "get_object", "physical_checks", "sample_object", "split_object_names"]
+__all__ = ["INTERACTIONS", "SPLITS", "STATIC_KINDS", "GenerationError", "LibraryObject", "foot_sliding",
+           "generate_sequence", "generate_static_pose", "get_object", "physical_checks", "sample_object",
+           "split_object_names"]

@@ -11,7 +11,8 @@ from pathlib import Path
 
 from tqdm import tqdm
 
-from genhoi_core.data.store import DATASET_FORMAT_VERSION, SHARD_SIZE, write_object, write_shard
+from genhoi_core.data.store import (DATASET_FORMAT_VERSION, SHARD_SIZE, remove_static_poses, write_object,
+                                   write_shard, write_static_poses)
 from genhoi_core.errors import FileFormatError
 
 
@@ -19,6 +20,11 @@ def sequence_seed(dataset_seed: int, index: int, split: str) -> int:
     """Per-sequence seed: independent of the worker count and of the other splits."""
     digest = hashlib.sha256(f"genhoi/{split}/{dataset_seed}/{index}".encode()).digest()
     return int.from_bytes(digest[:4], "little")
+
+
+def static_pose_seed(dataset_seed: int, index: int, split: str) -> int:
+    """Per-static-pose seed: sha256("genhoi/static/SPLIT/SEED/INDEX"), never a sequence's seed."""
+    return sequence_seed(dataset_seed, index, f"static/{split}")
 
 
 def _init_worker() -> None:
@@ -36,10 +42,21 @@ def _generate(args):
     return generate_sequence(seed, split=split)
 
 
+def _generate_static(args):
+    seed, split = args
+    from genhoi_core.data.static_poses import generate_static_pose
+
+    return generate_static_pose(seed, split=split)
+
+
 def build_dataset(out_dir: str | os.PathLike, *, num: int, seed: int = 0, split: str = "seen",
-                  workers: int | None = None, progress: bool = True) -> dict:
-    """Write ``num`` sequences of ``split`` to ``out_dir``; returns the manifest."""
+                  workers: int | None = None, progress: bool = True, static_poses: int = 0) -> dict:
+    """Write ``num`` sequences (and ``static_poses`` static 3D HOI poses) of ``split`` to ``out_dir``.
+
+    Returns the manifest.
+    """
     assert num >= 1, f"num must be >= 1, got {num}"
+    assert static_poses >= 0, f"static_poses must be >= 0, got {static_poses}"
     out = Path(out_dir)
     try:
         (out / "objects").mkdir(parents=True, exist_ok=True)
@@ -50,6 +67,8 @@ def build_dataset(out_dir: str | os.PathLike, *, num: int, seed: int = 0, split:
         raise FileFormatError(f"cannot write the dataset to {out}: {err.strerror or err}") from None
     workers = workers or min(os.cpu_count() or 1, 8)
     jobs = [(sequence_seed(seed, i, split), split) for i in range(num)]
+    static_jobs = [(static_pose_seed(seed, i, split), split) for i in range(static_poses)]
+    static_records = []
     start = time.perf_counter()
     records, shard, shard_index = [], [], 0
     context = mp.get_context("fork") if workers > 1 else None
@@ -68,6 +87,22 @@ def build_dataset(out_dir: str | os.PathLike, *, num: int, seed: int = 0, split:
             if len(shard) == SHARD_SIZE:
                 write_shard(out / f"shard_{shard_index:05d}.npz", shard)
                 shard, shard_index = [], shard_index + 1
+        if static_jobs:
+            static_results = pool.imap(_generate_static, static_jobs, chunksize=16) if pool else \
+                map(_generate_static, static_jobs)
+            poses = []
+            for (job_seed, _), pose in tqdm(zip(static_jobs, static_results), total=static_poses,
+                                            desc=f"static {split}", disable=not progress, unit="pose"):
+                meta = pose.metadata
+                write_object(out / "objects", meta["object_name"], pose.object_mesh)
+                static_records.append({"row": len(poses), "texts": list(meta["texts"]), "kind": meta["interaction"],
+                                       "object_name": meta["object_name"], "category": meta["category"],
+                                       "split": split, "seed": job_seed, "object_mesh_uri": pose.object_mesh_uri,
+                                       "params": meta["params"]})
+                poses.append(pose)
+            write_static_poses(out, poses, static_records)
+        else:
+            remove_static_poses(out)  # a rebuild into an old directory must not leave stale ones behind
     finally:
         if pool:
             pool.close()
@@ -81,6 +116,6 @@ def build_dataset(out_dir: str | os.PathLike, *, num: int, seed: int = 0, split:
             stream.write(json.dumps(record) + "\n")
     manifest = {"format_version": DATASET_FORMAT_VERSION, "num_sequences": num, "seed": seed, "split": split,
                 "num_shards": shard_index, "shard_size": SHARD_SIZE, "fps": 30.0, "frames": 120,
-                "build_seconds": round(elapsed, 2), "workers": workers}
+                "num_static_poses": static_poses, "build_seconds": round(elapsed, 2), "workers": workers}
     (out / "manifest.json").write_text(json.dumps(manifest, indent=2))
     return manifest

@@ -5,8 +5,9 @@
   point sets of the Contact-Aware Encoder (500 FPS object points + 1000 human
   points, one-hot labelled).
 * :class:`AnchorFrameDataset` is the single-frame (3D HOI) view for stage 1:
-  frames sampled at 10 fps, each with the human surface points in the frame's
-  canonical pose frame, the object template keypoints and the object pose.
+  frames sampled at 10 fps, plus the dataset's static 3D HOI poses (built with
+  ``genhoi data build --static-poses N``), each with the human surface points in
+  the frame's canonical pose frame, the object template keypoints and the object pose.
 """
 
 from __future__ import annotations
@@ -122,15 +123,25 @@ class _SequenceCache:
         self.frames = [rep.CanonicalFrame.of_sequence(s) for s in self.sequences]
         self._surfaces: dict[bytes, BodySurface] = {}
 
+    def add_static_poses(self) -> None:
+        """Append the store's static poses (one-frame sequences) after its sequences."""
+        poses = self.store.static_poses()
+        self.sequences.extend(poses)
+        self.frames.extend(rep.CanonicalFrame.of_sequence(s) for s in poses)
+
     def posed_surface(self, seq, frames) -> np.ndarray:
         """(len(frames), N, 3) human surface points of ``seq`` at ``frames``, world frame."""
         return self.surface(seq).pose_frames(seq, frames)[0]
 
-    def surface(self, seq) -> BodySurface:
+    def surface(self, seq, *, keep: bool = True) -> BodySurface:
+        """The body's surface points (deterministic per body shape); ``keep=False`` does not cache it."""
         key = seq.rest_offsets.tobytes()
-        if key not in self._surfaces:
-            self._surfaces[key] = BodySurface(offsets=seq.rest_offsets.astype(np.float64))
-        return self._surfaces[key]
+        if key in self._surfaces:
+            return self._surfaces[key]
+        surface = BodySurface(offsets=seq.rest_offsets.astype(np.float64))
+        if keep:
+            self._surfaces[key] = surface
+        return surface
 
 
 class ContactDMDataset(Dataset):
@@ -188,33 +199,61 @@ class ContactDMDataset(Dataset):
 
 
 class AnchorFrameDataset(Dataset):
-    """Stage-1 single frames at 10 fps, each expressed in its own pose frame.
+    """Stage-1 single frames at 10 fps and static poses, each expressed in its own pose frame.
 
     The pose frame puts that frame's pelvis above the origin facing +x, so the
     network learns where the object is relative to the body, not the room.
+
+    ``static_poses``: also yield the store's static 3D HOI poses (the paper's
+    static-dataset half of stage 1). They sit in ``cache.sequences`` after the
+    sequences as one-frame sequences, so ``samples`` holds ``(position, 0)`` for
+    them and every item has the same keys, shapes and pose-frame convention.
+    Default (None): only when ``indices`` is None, i.e. when the whole store is
+    asked for; a caller picking sequences by index gets just those.
     """
 
     def __init__(self, store: HOIStore, *, text_embeddings: dict[str, torch.Tensor], indices=None,
-                 frame_stride: int = ANCHOR_FRAME_STRIDE, contact_only: bool = False, seed: int = 0):
+                 frame_stride: int = ANCHOR_FRAME_STRIDE, contact_only: bool = False, seed: int = 0,
+                 static_poses: bool | None = None):
         self.cache = _SequenceCache(store, range(len(store)) if indices is None else indices)
+        self.num_sequences = len(self.cache.sequences)
+        with_static = indices is None if static_poses is None else static_poses
+        if with_static:
+            self.cache.add_static_poses()
         self.text_embeddings = text_embeddings
         self.geometry = ObjectGeometryCache(seed=seed)
         self.geometry.prefetch([s.object_mesh for s in self.cache.sequences])
         self._rng = torch.Generator().manual_seed(seed)
         self.samples = []  # (sequence position, frame)
-        self._global_rot = []
+        self._global_rot = self._global_rotations()
         for s_i, seq in enumerate(self.cache.sequences):
-            local = rotations.rot6d_to_matrix(seq.local_rot6d.astype(np.float64))
-            _, global_rot = skeleton.forward_kinematics(seq.root_pos.astype(np.float64), local,
-                                                        seq.rest_offsets.astype(np.float64))
-            self._global_rot.append(global_rot)
             for t in range(0, seq.num_frames, frame_stride):
                 if contact_only and seq.contacts[t, :2].max() < 0.5:
                     continue
                 self.samples.append((s_i, t))
 
+    def _global_rotations(self) -> list[np.ndarray]:
+        """(T, 22, 3, 3) global joint rotations of every cached sequence (FK of its 6D rotations)."""
+        seqs = self.cache.sequences
+        out = []
+        for seq in seqs[:self.num_sequences]:
+            local = rotations.rot6d_to_matrix(seq.local_rot6d.astype(np.float64))
+            out.append(skeleton.forward_kinematics(seq.root_pos.astype(np.float64), local,
+                                                   seq.rest_offsets.astype(np.float64))[1])
+        static = seqs[self.num_sequences:]
+        if static:  # one batched FK for all static poses (thousands of one-frame calls cost seconds)
+            local = rotations.rot6d_to_matrix(np.concatenate([s.local_rot6d for s in static]).astype(np.float64))
+            root = np.concatenate([s.root_pos for s in static]).astype(np.float64)
+            offsets = np.stack([s.rest_offsets for s in static]).astype(np.float64)
+            out.extend(skeleton.forward_kinematics(root, local, offsets)[1][:, None])
+        return out
+
     def __len__(self) -> int:
         return len(self.samples)
+
+    @property
+    def num_static_samples(self) -> int:
+        return sum(1 for s_i, _ in self.samples if s_i >= self.num_sequences)
 
     def pose_frame(self, s_i: int, t: int) -> rep.CanonicalFrame:
         seq = self.cache.sequences[s_i]
@@ -224,7 +263,10 @@ class AnchorFrameDataset(Dataset):
         s_i, t = self.samples[i]
         seq = self.cache.sequences[s_i]
         frame = self.pose_frame(s_i, t)
-        human = self.cache.surface(seq).pose(seq.joints[t].astype(np.float64), self._global_rot[s_i][t])
+        # A static pose is one frame of its own body shape: caching its surface (~260 kB) would
+        # save ~4 ms once per epoch, so only the sequences' surfaces are kept.
+        surface = self.cache.surface(seq, keep=s_i < self.num_sequences)
+        human = surface.pose(seq.joints[t].astype(np.float64), self._global_rot[s_i][t])
         geom = self.geometry.get(seq.object_mesh)
         texts = seq.metadata["texts"]
         text = texts[int(torch.randint(len(texts), (1,), generator=self._rng))]

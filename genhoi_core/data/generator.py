@@ -60,10 +60,14 @@ def _jsonable(value):
     return value
 
 
-def _attempt(obj, interaction, sub, T):
+def _attempt(obj, interaction, sub, T, *, scripts=SCRIPTS):
+    """Draw a body, script ``interaction`` (looked up in ``scripts``), solve and check it.
+
+    Raises PlanError when a rule fails; static poses (static_poses.py) pass their own scripts.
+    """
     shape = sample_body(sub)
     limbs = M.Limbs.from_offsets(shape.offsets())
-    script = SCRIPTS[interaction](obj, limbs, sub, T)
+    script = scripts[interaction](obj, limbs, sub, T)
     exe = execute(script, limbs, sub, obj)
     if exe.max_contact_error > MAX_CONTACT_ERROR:
         raise PlanError(f"hand misses its contact target by {exe.max_contact_error:.3f} m")

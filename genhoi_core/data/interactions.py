@@ -362,6 +362,25 @@ class ScriptBuilder:
             grasps[side] = g
         return grasps
 
+    def one_hand_grasp(self, t, side):
+        """The object's one-hand grasp (its ``grasp.one_hand`` style) for hand ``side`` at frame t."""
+        style = self.obj.grasp.one_hand
+        sign = 1.0 if side == 0 else -1.0
+        pl = self.planner
+        pos, rot = self.obj_pos[t], self.obj_rot[t]
+        centre_b = _to_body(pos[None], self.root_xy[t], self.yaw[t])[0]
+        if style == "top":
+            g = pl.choose(side=side, pos=pos, rot=rot, root_xy=self.root_xy[t], yaw=self.yaw[t],
+                          normal_dir=np.array([0, 0, 1.0]), finger_pref=np.array([1.0, -0.25 * sign, 0]),
+                          band=(0.0, 1.0), target_xy=centre_b[:2], rng=self.rng)
+        else:
+            g = pl.choose(side=side, pos=pos, rot=rot, root_xy=self.root_xy[t], yaw=self.yaw[t],
+                          normal_dir=M.normalize(np.array([-1.0, 0.6 * sign, 0])),
+                          finger_pref=np.array([0.2, 0, -1.0]), band=self.obj.grasp.one_hand_band, rng=self.rng)
+        if g is None:
+            raise PlanError("no one-hand grasp")
+        return g
+
     def lifted_pose(self, t, *, height_range, toward=(0.0, 0.1), hand_max=1.25, clear_legs=False):
         """Object pose lifted from its floor pose at frame t (rigid translation up/toward the body)."""
         pos, rot = self.obj_pos[t], self.obj_rot[t]
@@ -641,19 +660,7 @@ def script_pick_place(obj, limbs, rng, T) -> Script:
     t_arrive = b.walk_in(max_frames=_frames(T, 30), prob=0.5, max_dist=1.2)
     c0 = t_arrive + reach + int(rng.integers(0, 4))
     style = b.obj.grasp.one_hand
-    pl = b.planner
-    pos, rot = b.obj_pos[c0], b.obj_rot[c0]
-    centre_b = _to_body(pos[None], b.root_xy[c0], b.yaw[c0])[0]
-    if style == "top":
-        g = pl.choose(side=side, pos=pos, rot=rot, root_xy=b.root_xy[c0], yaw=b.yaw[c0],
-                      normal_dir=np.array([0, 0, 1.0]), finger_pref=np.array([1.0, -0.25 * sign, 0]),
-                      band=(0.0, 1.0), target_xy=centre_b[:2], rng=rng)
-    else:
-        g = pl.choose(side=side, pos=pos, rot=rot, root_xy=b.root_xy[c0], yaw=b.yaw[c0],
-                      normal_dir=M.normalize(np.array([-1.0, 0.6 * sign, 0])),
-                      finger_pref=np.array([0.2, 0, -1.0]), band=obj.grasp.one_hand_band, rng=rng)
-    if g is None:
-        raise PlanError("no one-hand grasp")
+    g = b.one_hand_grasp(c0, side)
     lift_h = float(rng.uniform(0.2, 0.45))
     direction = ["left", "right", "forward"][int(rng.integers(3))]
     amount = float(rng.uniform(0.25, 0.45))

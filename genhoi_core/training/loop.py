@@ -226,7 +226,7 @@ def data_summary(store) -> dict:
     """What config.json records about the training data."""
     index = Path(store.root) / "index.jsonl"
     digest = hashlib.sha256(index.read_bytes()).hexdigest() if index.is_file() else None
-    keep = ("format_version", "num_sequences", "seed", "split", "num_shards", "fps", "frames")
+    keep = ("format_version", "num_sequences", "seed", "split", "num_shards", "fps", "frames", "num_static_poses")
     return {"path": str(Path(store.root).resolve()), "index_sha256": digest,
             **{k: store.manifest[k] for k in keep if k in store.manifest}}
 
