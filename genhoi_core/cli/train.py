@@ -86,7 +86,7 @@ def _unit_float(text: str) -> float:
 
 def add_parser(subparsers) -> None:
     train = subparsers.add_parser(
-        "train", help="train AnchorNet, ContactDM or the motion prior",
+        "train", help="train AnchorNet, ContactDM, the motion prior or the text-motion extractor",
         description="Train one of the GenHOI networks on a dataset built with `genhoi data build`.",
         epilog=_EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
     kinds = train.add_subparsers(dest="kind", metavar="NETWORK")
@@ -155,6 +155,9 @@ def add_parser(subparsers) -> None:
                        help="torch CPU threads per process (default: torch's choice; torchrun sets 1)")
         p.add_argument("--no-progress", action="store_true", help="no progress bar (log lines only)")
         p.set_defaults(func=run, kind=kind)
+    from genhoi_core.cli import train_textmotion  # the FID / R-precision feature extractor
+
+    train_textmotion.add_parser(kinds)
 
 
 # --------------------------------------------------------------------------- config resolution

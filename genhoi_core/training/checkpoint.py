@@ -41,7 +41,7 @@ TRAINER_FILE = "trainer.json"
 EMA_PREFIX = "ema."
 NORMALIZER_PREFIX = "normalizer."
 PICKLE_SUFFIXES = (".pt", ".pth", ".ckpt", ".pkl", ".pickle")
-KINDS = ("anchornet", "contactdm", "prior")
+KINDS = ("anchornet", "contactdm", "prior", "text_motion")
 DIFFUSION_KINDS = ("contactdm", "prior")
 
 __all__ = [
@@ -63,6 +63,10 @@ def _model_classes(kind: str):
         from genhoi_core.models.contactdm import ContactDM, ContactDMConfig
 
         return ContactDM, ContactDMConfig
+    if kind == "text_motion":  # the FID / R-precision feature extractor
+        from genhoi_core.models.text_motion import TextMotionConfig, TextMotionEncoder
+
+        return TextMotionEncoder, TextMotionConfig
     raise WeightsError(f"unknown checkpoint kind {kind!r}; valid kinds are {', '.join(KINDS)}")
 
 
@@ -251,7 +255,7 @@ def save_checkpoint(directory: str | os.PathLike, *, model: nn.Module, config, k
     Args:
         model: the network (a DDP or loss wrapper is unwrapped).
         config: its config dataclass (saved with ``to_json``).
-        kind: "anchornet", "contactdm" or "prior".
+        kind: one of KINDS ("anchornet", "contactdm", "prior", "text_motion").
         ema: a :class:`genhoi_core.diffusion.EMA`; its weights go under ``ema.``.
         normalizer: the :class:`FeatureNormalizer` of the training features.
         optimizer: when given, ``optimizer.safetensors`` is written.
