@@ -8,9 +8,38 @@ from pathlib import Path
 _SPLIT_HELP = "held-out dataset dirs as NAME=DIR (e.g. unseen=data/test_unseen); repeatable"
 
 
+_TABLES_DESCRIPTION = """\
+Without a subcommand: the analogues of the paper's Tables 1-5 on this repository's synthetic
+test splits (seen objects seed 1, unseen categories seed 2, cross-dataset objects seed 3),
+built into --data-dir if absent. Tables 1-3: GenHOI, GenHOI-GT, w/o CA and keyframe
+interpolation with the shipped weights; Tables 4-5: the K and conditioning ablations trained
+with an equal budget (weights/ablations, scripts/train_ablations.sh). Metrics: FS, top-3
+R-precision and FID (text-motion extractor), contact P/R/F1 and C%, P_hand, MPJPE, T_root,
+T_obj (cm), O_obj (unitless). Seeds are fixed; writes OUT/tables.md and OUT/tables.json.
+Full run: 40 sequences per split, ablations on seen + unseen (under 30 min on 2 CPU cores);
+--quick: 8 sequences, ablations on unseen only (a few minutes)."""
+
+
 def add_parser(subparsers) -> None:
-    parser = subparsers.add_parser("eval", help="evaluate the networks on held-out synthetic splits")
-    commands = parser.add_subparsers(dest="eval_command", metavar="SUBCOMMAND", required=True)
+    import argparse
+
+    parser = subparsers.add_parser("eval", help="evaluate the networks on held-out synthetic splits (Tables 1-5)",
+                                   description=_TABLES_DESCRIPTION,
+                                   formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--out", default=None, metavar="DIR", help="write tables.md and tables.json here")
+    parser.add_argument("--quick", action="store_true", help="the small plan (8 sequences per split)")
+    parser.add_argument("--num-sequences", type=int, default=None, metavar="N",
+                        help="generated sequences per split (default: 40, --quick 8)")
+    parser.add_argument("--data-dir", default=None, metavar="DIR",
+                        help="where the test splits are (built there if absent) (default: OUT/data)")
+    parser.add_argument("--weights", default=None, metavar="DIR", help="weights dir (default: the shipped weights)")
+    parser.add_argument("--ablation-weights", default=None, metavar="DIR",
+                        help="ContactDM ablation checkpoints {k1,k3,k5,k8,uniform,additive} "
+                             "(default: WEIGHTS/ablations)")
+    parser.add_argument("--seed", type=int, default=0, help="base seed: sequence i uses seed + i (default 0)")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bars")
+    parser.set_defaults(func=_tables)
+    commands = parser.add_subparsers(dest="eval_command", metavar="SUBCOMMAND", required=False)
     anchor = commands.add_parser(
         "anchornet", help="stage 1: object pose at keyframes vs mean-hand and nearest-neighbour baselines",
         description="Evaluate Object-AnchorNet on the keyframes (20/40/60/80/100) of every sequence of each "
@@ -38,6 +67,32 @@ def add_parser(subparsers) -> None:
     gen.add_argument("--seed", type=int, default=0, help="base seed (sequence i uses seed + i)")
     gen.add_argument("--out", default=None, help="write results JSON and Markdown here")
     gen.set_defaults(func=_generation)
+
+
+def _tables(args) -> int:
+    import dataclasses
+    import shlex
+    import sys
+
+    import torch
+
+    from genhoi_core.errors import GenHOIError
+    from genhoi_core.evaluation.tables import EvalPlan, run_tables, tables_markdown, write_report
+
+    if not args.out:
+        raise GenHOIError("genhoi eval needs --out DIR (or a subcommand: anchornet, generation)")
+    torch.manual_seed(args.seed)
+    plan = EvalPlan.quick() if args.quick else EvalPlan()
+    plan = dataclasses.replace(plan, seed=args.seed, **({"num_sequences": args.num_sequences}
+                                                       if args.num_sequences is not None else {}))
+    data_dir = Path(args.data_dir) if args.data_dir else Path(args.out) / "data"
+    report = run_tables(plan, data_dir=data_dir, weights_dir=args.weights, ablation_dir=args.ablation_weights,
+                        progress=not args.no_progress)
+    command = shlex.join(["genhoi", "eval", *sys.argv[2:]]) if sys.argv[1:2] == ["eval"] else "genhoi eval"
+    json_path, md_path = write_report(report, args.out, command=command)
+    print(tables_markdown(report, command=command))
+    print(f"wrote {md_path} and {json_path}")
+    return 0
 
 
 def _parse_splits(items: list[str]) -> dict[str, str]:

@@ -1,0 +1,217 @@
+"""``genhoi eval``: analogues of the paper's Tables 1-5 on this repository's synthetic splits.
+
+* Tables 1-3: seen objects, unseen categories, cross-dataset objects; rows GenHOI,
+  GenHOI-GT (ground-truth keyframes), w/o CA and keyframe interpolation.
+* Table 4: the number of keyframes K in {1, 3, 5, 8}.
+* Table 5: conditioning strategies (KNN vs uniform point sampling, cross-attention
+  vs additive embedding fusion).
+
+Tables 1-3 use the shipped models. Tables 4-5 compare ContactDM variants trained
+with one equal budget (``scripts/train_ablations.sh``), K = 5 included, so that the
+rows differ only by the ablated part. Every number is a mean over the first
+``num_sequences`` sequences of a split; sequence ``i`` is generated with seed
+``plan.seed + i``. FID and R-precision come from the contrastive text-motion
+extractor (:mod:`genhoi_core.evaluation.text_motion`): FID against the
+``reference_sequences`` ground-truth motions of the split.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from genhoi_core.errors import GenHOIError
+from genhoi_core.metrics import aggregate, evaluate_sequence
+
+from .generation import METHODS, generate_methods, sampler_options
+
+
+@dataclass(frozen=True)
+class EvalSplit:
+    name: str  # table name of the split
+    split: str  # object split of genhoi_core.data.objects
+    seed: int  # dataset seed of `genhoi data build`
+
+
+TEST_SPLITS = (EvalSplit("seen", "seen", 1), EvalSplit("unseen", "unseen", 2),
+               EvalSplit("cross_dataset", "cross_dataset", 3))
+
+#: Table 4 and 5 rows: variant name -> (label, checkpoint directory name).
+KEYFRAME_ROWS = {"k1": "K = 1", "k3": "K = 3", "k5": "K = 5", "k8": "K = 8"}
+CONDITIONING_ROWS = {"additive": "KNN + embedding fusion (additive)",
+                     "uniform": "uniform sampling + cross-attention",
+                     "k5": "KNN + cross-attention (GenHOI)"}
+ABLATIONS = tuple(dict.fromkeys([*KEYFRAME_ROWS, *CONDITIONING_ROWS]))
+
+
+@dataclass(frozen=True)
+class EvalPlan:
+    num_sequences: int = 40  # generated sequences per split
+    ablation_splits: tuple[str, ...] = ("seen", "unseen")  # splits of Tables 4-5
+    reference_sequences: int = 200  # ground-truth sequences per split (built; FID reference)
+    steps: int = 10  # DDIM steps, with reconstruction guidance
+    seed: int = 0  # sequence i uses seed + i
+
+    def __post_init__(self):
+        if not 2 <= self.num_sequences <= self.reference_sequences:
+            raise GenHOIError(f"num_sequences must be in [2, reference_sequences={self.reference_sequences}], "
+                              f"got {self.num_sequences}")
+        names = {s.name for s in TEST_SPLITS}
+        if not set(self.ablation_splits) <= names:
+            raise GenHOIError(f"ablation_splits must be among {sorted(names)}, got {self.ablation_splits}")
+
+    @classmethod
+    def quick(cls) -> "EvalPlan":
+        return cls(num_sequences=8, ablation_splits=("unseen",), reference_sequences=64)
+
+
+def ensure_split(data_dir: Path, split: EvalSplit, num: int) -> Path:
+    """The built test split under ``data_dir`` (built now, deterministically, if absent)."""
+    from genhoi_core.data.build import build_dataset
+
+    path = data_dir / f"test_{split.name}"
+    manifest_path = path / "manifest.json"
+    if not manifest_path.exists():
+        build_dataset(path, num=num, seed=split.seed, split=split.split)
+    manifest = json.loads(manifest_path.read_text())
+    if (manifest["split"], manifest["seed"]) != (split.split, split.seed) or manifest["num_sequences"] < num:
+        raise GenHOIError(f"{path} holds {manifest['num_sequences']} sequences of split {manifest['split']!r} "
+                          f"seed {manifest['seed']}; the evaluation needs >= {num} of {split.split!r} seed "
+                          f"{split.seed}: remove it or pass another --data-dir")
+    return path
+
+
+def _method_metrics(generated, ground_truth, *, extractor, reference, text_emb) -> dict:
+    result = aggregate([evaluate_sequence(seq, gt) for seq, gt in zip(generated, ground_truth)])
+    if extractor is not None:
+        result["mean"].update(extractor.motion_metrics(generated, text_emb, reference=reference))
+    return result
+
+
+class TableRunner:
+    """Generates every row of every table once and keeps the per-method results."""
+
+    def __init__(self, pipeline, *, plan: EvalPlan, extractor=None, ablation_dir: Path | None = None,
+                 progress: bool = True):
+        self.pipeline, self.plan, self.extractor, self.progress = pipeline, plan, extractor, progress
+        self.ablations = {}
+        if ablation_dir is not None:
+            self.ablations = {v: pipeline.with_contactdm(ablation_dir / v) for v in ABLATIONS
+                              if (ablation_dir / v / "model.safetensors").exists()}
+
+    def evaluate_split(self, name: str, store) -> dict:
+        from tqdm import tqdm
+
+        plan = self.plan
+        sampler = sampler_options(plan.steps)
+        gt = [store.sequence(i) for i in range(plan.num_sequences)]
+        ablations = self.ablations if name in plan.ablation_splits else {}
+        generated: dict[str, list] = {m: [] for m in (*METHODS, *ablations)}
+        for i, seq in enumerate(tqdm(gt, desc=f"eval {name}", unit="seq", disable=not self.progress)):
+            for method, out in generate_methods(self.pipeline, seq, sampler=sampler, seed=plan.seed + i).items():
+                generated[method].append(out)
+            for variant, pipeline in ablations.items():
+                out = generate_methods(pipeline, seq, sampler=sampler, seed=plan.seed + i, methods=("genhoi",))
+                generated[variant].append(out["genhoi"])
+        reference = text_emb = None
+        if self.extractor is not None:
+            reference = self.extractor.motion_embeddings([store.sequence(i) for i in range(plan.reference_sequences)])
+            text_emb = self.pipeline.text_encoder.encode([s.text for s in gt])
+        return {method: _method_metrics(seqs, gt, extractor=self.extractor, reference=reference, text_emb=text_emb)
+                for method, seqs in generated.items() if seqs}
+
+
+def run_tables(plan: EvalPlan, *, data_dir: str | Path, weights_dir=None, ablation_dir=None,
+               extractor_dir=None, progress: bool = True) -> dict:
+    """Every table's numbers: ``{"plan", "splits", "results": {split: {row: aggregate}}, "wall_s"}``."""
+    from genhoi_core.data.store import HOIStore
+    from genhoi_core.pipeline import DEFAULT_WEIGHTS_DIR, GenHOIPipeline
+
+    from .text_motion import TextMotionExtractor
+
+    start = time.perf_counter()
+    data_dir = Path(data_dir)
+    weights = Path(weights_dir) if weights_dir else DEFAULT_WEIGHTS_DIR
+    ablation_dir = Path(ablation_dir) if ablation_dir else weights / "ablations"
+    extractor_path = Path(extractor_dir) if extractor_dir else weights / "textmotion_small"
+    pipeline = GenHOIPipeline.from_pretrained(weights)
+    extractor = TextMotionExtractor.load(extractor_path) if extractor_path.exists() else None
+    runner = TableRunner(pipeline, plan=plan, extractor=extractor, ablation_dir=ablation_dir, progress=progress)
+    results, splits = {}, {}
+    for split in TEST_SPLITS:
+        path = ensure_split(data_dir, split, plan.reference_sequences)
+        splits[split.name] = {"path": str(path), **dataclasses.asdict(split)}
+        results[split.name] = runner.evaluate_split(split.name, HOIStore(path))
+    return {"plan": dataclasses.asdict(plan), "splits": splits, "results": results,
+            "ablation_variants": sorted(runner.ablations), "has_motion_metrics": extractor is not None,
+            "wall_s": time.perf_counter() - start}
+
+
+# --------------------------------------------------------------------------- Markdown
+
+_MOTION = (("foot_sliding_cm", "FS (cm)"), ("r_precision_top3", "R_prec (top 3)"), ("fid", "FID"))
+_INTERACTION = (("contact_precision", "C_prec"), ("contact_recall", "C_rec"), ("contact_f1", "C_F1"),
+                ("contact_fraction", "C%"), ("p_hand_cm", "P_hand (cm)"))
+_GT_DIFFERENCE = (("mpjpe_cm", "MPJPE (cm)"), ("t_root_cm", "T_root (cm)"), ("t_obj_cm", "T_obj (cm)"),
+                  ("o_obj", "O_obj"))
+_MAIN_LABELS = {"genhoi": "GenHOI (full)", "genhoi_gt": "GenHOI-GT", "wo_ca": "GenHOI w/o CA",
+                "interpolation": "keyframe interpolation (linear + slerp)"}
+
+
+def _table(rows: dict[str, str], methods: dict, columns) -> list[str]:
+    lines = ["| method | " + " | ".join(label for _, label in columns) + " |",
+             "|---|" + "---|" * len(columns)]
+    for key, label in rows.items():
+        if key not in methods:
+            continue
+        mean = methods[key]["mean"]
+        cells = [f"{mean[c]:.3g}" if c in mean else "n/a" for c, _ in columns]
+        lines.append(f"| {label} | " + " | ".join(cells) + " |")
+    return lines
+
+
+def tables_markdown(report: dict, *, command: str) -> str:
+    plan = report["plan"]
+    results = report["results"]
+    columns = (*_MOTION, *_INTERACTION, *_GT_DIFFERENCE)
+    out = [f"Command: `{command}`", "",
+           f"{plan['num_sequences']} sequences per split (seeds {plan['seed']}..{plan['seed'] + plan['num_sequences'] - 1}),"
+           f" DDIM-{plan['steps']} + guidance; FID against {plan['reference_sequences']} ground-truth motions of the "
+           f"split; synthetic data (`genhoi data build`, splits: "
+           + ", ".join(f"{n} seed {s['seed']}" for n, s in report["splits"].items())
+           + f"); wall time {report['wall_s'] / 60:.1f} min.", ""]
+    titles = {"seen": "Table 1: seen objects", "unseen": "Table 2: unseen object categories",
+              "cross_dataset": "Table 3: cross-dataset objects (pybullet_data)"}
+    for split, title in titles.items():
+        out += [f"### {title}", "", *_table(_MAIN_LABELS, results[split], columns), ""]
+    for split in plan["ablation_splits"]:
+        if not all(v in results[split] for v in ABLATIONS):
+            out += [f"### Tables 4-5 ({split}): ablation checkpoints missing (`scripts/train_ablations.sh`)", ""]
+            continue
+        out += [f"### Table 4: number of keyframes K ({split}, equal training budget)", "",
+                *_table(KEYFRAME_ROWS, results[split], (*_INTERACTION, *_GT_DIFFERENCE)), "",
+                f"### Table 5: conditioning strategies ({split}, equal training budget)", "",
+                *_table(CONDITIONING_ROWS, results[split], (*_INTERACTION, *_GT_DIFFERENCE)), ""]
+    if not report["has_motion_metrics"]:
+        out += ["FID and R-precision: n/a (no text-motion extractor weights found).", ""]
+    return "\n".join(out)
+
+
+def write_report(report: dict, out_dir: str | Path, *, command: str) -> tuple[Path, Path]:
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    json_path, md_path = out / "tables.json", out / "tables.md"
+    json_path.write_text(json.dumps({**report, "command": command}, indent=2, default=_json_default))
+    md_path.write_text(tables_markdown(report, command=command))
+    return json_path, md_path
+
+
+def _json_default(value):
+    if isinstance(value, np.generic):
+        return value.item()
+    raise TypeError(f"not JSON serialisable: {type(value).__name__}")

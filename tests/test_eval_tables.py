@@ -1,0 +1,69 @@
+"""`genhoi eval`: Tables 1-5 end to end on a tiny plan (shipped weights, untrained tiny ablations)."""
+
+import json
+
+import pytest
+import torch
+
+from genhoi_core.data.build import build_dataset
+from genhoi_core.errors import GenHOIError
+from genhoi_core.evaluation.tables import (ABLATIONS, EvalPlan, EvalSplit, ensure_split, run_tables,
+                                           tables_markdown, write_report)
+from genhoi_core.models.contactdm import ContactDM, ContactDMConfig
+from genhoi_core.representation import FEATURE_DIM, FeatureNormalizer
+from genhoi_core.training.checkpoint import save_checkpoint
+from genhoi_core.training.contactdm import apply_variant
+
+_VARIANTS = {"k1": "k1", "k3": "k3", "k5": "full", "k8": "k8", "uniform": "uniform", "additive": "additive"}
+
+
+def _tiny_ablations(root):
+    torch.manual_seed(0)
+    norm = FeatureNormalizer(mean=torch.zeros(FEATURE_DIM), std=torch.ones(FEATURE_DIM))
+    for name in ABLATIONS:
+        config = apply_variant(ContactDMConfig.small(d_model=32, num_layers=1, num_heads=2, contact_feature_dim=32),
+                               _VARIANTS[name])
+        save_checkpoint(root / name, model=ContactDM(config), config=config, kind="contactdm", normalizer=norm,
+                        step=0)
+    return root
+
+
+def test_plan_is_checked():
+    with pytest.raises(GenHOIError, match="num_sequences must be in"):
+        EvalPlan(num_sequences=1)
+    with pytest.raises(GenHOIError, match="ablation_splits must be among"):
+        EvalPlan(ablation_splits=("kitchen",))
+    quick = EvalPlan.quick()
+    assert quick.num_sequences < EvalPlan().num_sequences and quick.ablation_splits == ("unseen",)
+
+
+def test_a_split_built_from_other_settings_is_refused(tmp_path):
+    build_dataset(tmp_path / "test_seen", num=2, seed=7, split="seen", workers=1)
+    with pytest.raises(GenHOIError, match="seed 7"):
+        ensure_split(tmp_path, EvalSplit("seen", "seen", 1), 2)
+
+
+def test_tables_one_to_five_end_to_end(tmp_path):
+    plan = EvalPlan(num_sequences=2, reference_sequences=3, steps=2, ablation_splits=("unseen",))
+    report = run_tables(plan, data_dir=tmp_path / "data", ablation_dir=_tiny_ablations(tmp_path / "abl"),
+                        progress=False)
+    assert set(report["results"]) == {"seen", "unseen", "cross_dataset"}
+    assert report["ablation_variants"] == sorted(ABLATIONS) and report["has_motion_metrics"]
+    for split, rows in report["results"].items():
+        expected = {"genhoi", "genhoi_gt", "wo_ca", "interpolation"} | (set(ABLATIONS) if split == "unseen" else set())
+        assert set(rows) == expected
+        for row in rows.values():
+            assert row["num_sequences"] == 2
+            assert 0.0 <= row["mean"]["r_precision_top3"] <= 1.0 and row["mean"]["fid"] >= 0.0
+        # interpolation keeps the ground-truth human exactly
+        assert rows["interpolation"]["mean"]["mpjpe_cm"] == pytest.approx(0.0, abs=1e-6)
+    # the split was built deterministically from its seed
+    assert json.loads((tmp_path / "data" / "test_unseen" / "manifest.json").read_text())["seed"] == 2
+
+    json_path, md_path = write_report(report, tmp_path / "out", command="genhoi eval --out out")
+    text = md_path.read_text()
+    for title in ("Table 1", "Table 2", "Table 3", "Table 4", "Table 5", "genhoi eval --out out"):
+        assert title in text
+    assert "K = 8" in text and "uniform sampling + cross-attention" in text
+    assert json.loads(json_path.read_text())["plan"]["num_sequences"] == 2
+    assert tables_markdown(report, command="x").count("| GenHOI (full) |") == 3
