@@ -162,10 +162,12 @@ class Graph:
         return response.status, response.result
 
     def close(self):
+        # Join the spin thread before destroying nodes: a thread still inside spin_once
+        # while a node is destroyed is what logs "cannot use Destroyable ...".
         self.executor.shutdown(timeout_sec=5.0)
+        self._thread.join(timeout=5.0)
         for node in reversed(self.nodes):
             node.destroy_node()
-        self._thread.join(timeout=5.0)
 
 
 @pytest.fixture
