@@ -9,7 +9,7 @@ DEMO_OUT ?= out/demo
 
 export VENV
 
-.PHONY: bootstrap test demo clean
+.PHONY: bootstrap test demo eval eval-quick clean
 
 bootstrap:
 	@bash scripts/bootstrap.sh
@@ -25,6 +25,14 @@ demo: bootstrap
 		echo "make demo: object mesh $(DEMO_OBJECT) not found (set DEMO_OBJECT=path/to/mesh.obj)" >&2; exit 1; \
 	fi; \
 	$(VENV)/bin/genhoi generate "$(DEMO_TEXT)" --object "$(DEMO_OBJECT)" --out "$(DEMO_OUT)" --seed 0
+
+# The paper's Tables 1-5 on the synthetic test splits (docs/evaluation.md).
+EVAL_OUT ?= out/eval
+eval: bootstrap
+	$(VENV)/bin/genhoi eval --out "$(EVAL_OUT)"
+
+eval-quick: bootstrap
+	$(VENV)/bin/genhoi eval --quick --out "$(EVAL_OUT)_quick"
 
 # Removes CMake build outputs; keeps the venv (delete $(VENV) by hand to start from nothing).
 clean:
