@@ -16,7 +16,7 @@ interpolation with the shipped weights; Tables 4-5: the K and conditioning ablat
 with an equal budget (weights/ablations, scripts/train_ablations.sh). Metrics: FS, top-3
 R-precision and FID (text-motion extractor), contact P/R/F1 and C%, P_hand, MPJPE, T_root,
 T_obj (cm), O_obj (unitless). Seeds are fixed; writes OUT/tables.md and OUT/tables.json.
-Full run: 32 sequences per split, ablations on seen + unseen (under 30 min on 2 CPU cores);
+Full run: 64 sequences per split, ablations on seen + unseen (about 11 min on 2 CPU cores);
 --quick: 8 sequences, ablations on unseen only (a few minutes)."""
 
 
@@ -29,7 +29,7 @@ def add_parser(subparsers) -> None:
     parser.add_argument("--out", default=None, metavar="DIR", help="write tables.md and tables.json here")
     parser.add_argument("--quick", action="store_true", help="the small plan (8 sequences per split)")
     parser.add_argument("--num-sequences", type=int, default=None, metavar="N",
-                        help="generated sequences per split (default: 32, --quick 8)")
+                        help="generated sequences per split (default: 64, --quick 8)")
     parser.add_argument("--data-dir", default=None, metavar="DIR",
                         help="where the test splits are (built there if absent) (default: OUT/data)")
     parser.add_argument("--weights", default=None, metavar="DIR", help="weights dir (default: the shipped weights)")

@@ -51,7 +51,7 @@ ABLATIONS = tuple(dict.fromkeys([*KEYFRAME_ROWS, *CONDITIONING_ROWS]))
 
 @dataclass(frozen=True)
 class EvalPlan:
-    num_sequences: int = 32  # generated sequences per split (one R-precision batch)
+    num_sequences: int = 64  # generated sequences per split (two R-precision batches)
     ablation_splits: tuple[str, ...] = ("seen", "unseen")  # splits of Tables 4-5
     reference_sequences: int = 200  # ground-truth sequences per split (built; FID reference)
     steps: int = 10  # DDIM steps, with reconstruction guidance
