@@ -84,6 +84,15 @@ def _attempt(obj, interaction, sub, T, *, scripts=SCRIPTS):
     return shape, limbs, script, exe
 
 
+def checked_seed_and_split(seed, split: str) -> int:
+    """``seed`` as an int, or a GenHOIError for a negative/non-integer seed or an unknown split."""
+    if isinstance(seed, (bool, np.bool_)) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise GenHOIError(f"seed must be a non-negative int, got {seed!r}")
+    if split not in O.SPLITS:
+        raise GenHOIError(f"unknown split {split!r}; valid splits are {', '.join(O.SPLITS)}")
+    return int(seed)
+
+
 def generate_sequence(seed: int, *, interaction: str | None = None, obj=None, split: str = "seen",
                       num_frames: int = 120, fps: float = 30.0) -> HOISequence:
     """One procedural HOI sequence, deterministic for ``seed``.
@@ -97,13 +106,9 @@ def generate_sequence(seed: int, *, interaction: str | None = None, obj=None, sp
         fps: frame rate of the output (Hz); motion is timed in seconds, so other
             rates are resampled from the 30 Hz script.
     """
-    if isinstance(seed, (bool, np.bool_)) or not isinstance(seed, (int, np.integer)) or seed < 0:
-        raise GenHOIError(f"seed must be a non-negative int, got {seed!r}")
-    seed = int(seed)
+    seed = checked_seed_and_split(seed, split)
     if interaction is not None and interaction not in INTERACTIONS:
         raise GenHOIError(f"unknown interaction {interaction!r}; valid: {', '.join(INTERACTIONS)}")
-    if split not in O.SPLITS:
-        raise GenHOIError(f"unknown split {split!r}; valid splits are {', '.join(O.SPLITS)}")
     fps = float(fps)
     if not np.isfinite(fps) or fps <= 0:
         raise GenHOIError(f"fps must be positive, got {fps}")

@@ -29,7 +29,7 @@ import numpy as np
 
 from genhoi_core.data import objects as O
 from genhoi_core.data.generator import (ATTEMPTS_PER_OBJECT, GENERATOR_FPS, MAX_OBJECTS, GenerationError, _attempt,
-                                        _build)
+                                        _build, checked_seed_and_split)
 from genhoi_core.data.interactions import (TALL_OBJECT, TOP_MAX, PlanError, ScriptBuilder, _dir_to_body, _grasp_z,
                                            capsule_depth)
 from genhoi_core.errors import GenHOIError
@@ -248,13 +248,9 @@ def generate_static_pose(seed: int, *, kind: str | None = None, obj=None, split:
     ``object_name``, ``category``, ``split``, ``seed``, ``params``...),
     ``generator`` = STATIC_GENERATOR and ``static`` = True. ``fps`` is the nominal 30 Hz (one frame).
     """
-    if isinstance(seed, (bool, np.bool_)) or not isinstance(seed, (int, np.integer)) or seed < 0:
-        raise GenHOIError(f"seed must be a non-negative int, got {seed!r}")
-    seed = int(seed)
+    seed = checked_seed_and_split(seed, split)
     if kind is not None and kind not in STATIC_KINDS:
         raise GenHOIError(f"unknown static pose kind {kind!r}; valid: {', '.join(STATIC_KINDS)}")
-    if split not in O.SPLITS:
-        raise GenHOIError(f"unknown split {split!r}; valid splits are {', '.join(O.SPLITS)}")
     rng = np.random.default_rng(seed)
     fixed = obj is not None
     if isinstance(obj, str):

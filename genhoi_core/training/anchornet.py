@@ -14,8 +14,8 @@ from torch import nn
 
 from genhoi_core.models.anchornet import AnchorNet, AnchorNetConfig
 from genhoi_core.training.loop import (TrainingError, TrainOptions, TrainResult, cleanup_distributed, data_summary,
-                                       load_text_embeddings, preflight, run_training, seed_everything,
-                                       setup_distributed)
+                                       preflight, run_training, seed_everything, setup_distributed,
+                                       store_text_embeddings)
 
 __all__ = ["AnchorNetLoss", "train_anchornet"]
 
@@ -56,12 +56,7 @@ def train_anchornet(data_dir: str | os.PathLike, out_dir: str | os.PathLike, *,
     dist = setup_distributed(device)
     try:
         store = HOIStore(data_dir)
-        texts = store.all_texts()
-        if dist.is_main:
-            load_text_embeddings(data_dir, texts, encoder=config.text_encoder, dim=config.text_dim)
-        dist.barrier()
-        table = load_text_embeddings(data_dir, texts, encoder=config.text_encoder, dim=config.text_dim,
-                                     write=False)
+        table = store_text_embeddings(data_dir, store, config, dist)
         dataset = AnchorFrameDataset(store, text_embeddings=table, contact_only=contact_only)
         if len(dataset) == 0:
             raise TrainingError(f"{data_dir} gives no training frames"

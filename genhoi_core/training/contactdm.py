@@ -26,8 +26,8 @@ from genhoi_core.errors import GenHOIError
 from genhoi_core.models.contactdm import ContactDM, ContactDMConfig
 from genhoi_core.training import checkpoint as ckpt
 from genhoi_core.training.loop import (DistContext, TrainingError, TrainOptions, TrainResult, cleanup_distributed,
-                                       data_summary, load_text_embeddings, preflight, run_training, seed_everything,
-                                       setup_distributed)
+                                       data_summary, preflight, run_training, seed_everything, setup_distributed,
+                                       store_text_embeddings)
 
 __all__ = ["CONTACTDM_VARIANTS", "ContactDMLoss", "apply_variant", "train_contactdm", "train_prior"]
 
@@ -101,12 +101,7 @@ def _build_dataset(data_dir, config: ContactDMConfig, dist: DistContext, normali
     store = HOIStore(data_dir)
     if len(store) == 0:
         raise TrainingError(f"{data_dir} holds no sequences")
-    texts = store.all_texts()
-    if dist.is_main:  # rank 0 fills the cache, the others read it
-        load_text_embeddings(data_dir, texts, encoder=config.text_encoder, dim=config.text_dim)
-    dist.barrier()
-    table = load_text_embeddings(data_dir, texts, encoder=config.text_encoder, dim=config.text_dim,
-                                 write=False)
+    table = store_text_embeddings(data_dir, store, config, dist)
     dataset = ContactDMDataset(store, text_embeddings=table, num_keyframes=config.num_keyframes,
                                point_sampling=config.point_sampling, normalizer=normalizer,
                                with_contact_points=config.contact_aware)

@@ -222,6 +222,15 @@ def load_text_embeddings(data_dir: str | os.PathLike, texts, *, encoder: str, di
     return out
 
 
+def store_text_embeddings(data_dir: str | os.PathLike, store, config, dist: "DistContext") -> dict[str, torch.Tensor]:
+    """{text: embedding} for every text of ``store`` with ``config``'s encoder; rank 0 fills the cache."""
+    texts = store.all_texts()
+    if dist.is_main:  # the other ranks read what rank 0 wrote
+        load_text_embeddings(data_dir, texts, encoder=config.text_encoder, dim=config.text_dim)
+    dist.barrier()
+    return load_text_embeddings(data_dir, texts, encoder=config.text_encoder, dim=config.text_dim, write=False)
+
+
 def data_summary(store) -> dict:
     """What config.json records about the training data."""
     index = Path(store.root) / "index.jsonl"

@@ -20,8 +20,8 @@ from torch.utils.data import Dataset
 
 from genhoi_core.models.text_motion import TextMotionConfig, TextMotionEncoder, motion_features
 from genhoi_core.training.loop import (TrainingError, TrainOptions, TrainResult, cleanup_distributed, data_summary,
-                                       load_text_embeddings, preflight, run_training, seed_everything,
-                                       setup_distributed)
+                                       preflight, run_training, seed_everything, setup_distributed,
+                                       store_text_embeddings)
 
 KIND = "text_motion"  # checkpoint kind
 
@@ -90,12 +90,7 @@ def train_text_motion(data_dir: str | os.PathLike, out_dir: str | os.PathLike, *
     dist = setup_distributed(device)
     try:
         store = HOIStore(data_dir)
-        texts = store.all_texts()
-        if dist.is_main:
-            load_text_embeddings(data_dir, texts, encoder=config.text_encoder, dim=config.text_dim)
-        dist.barrier()
-        table = load_text_embeddings(data_dir, texts, encoder=config.text_encoder, dim=config.text_dim,
-                                     write=False)
+        table = store_text_embeddings(data_dir, store, config, dist)
         dataset = TextMotionDataset(store, text_embeddings=table, seed=seed)
         seed_everything(seed)
         network = TextMotionEncoder(config)
