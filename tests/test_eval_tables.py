@@ -67,3 +67,16 @@ def test_tables_one_to_five_end_to_end(tmp_path):
     assert "K = 8" in text and "uniform sampling + cross-attention" in text
     assert json.loads(json_path.read_text())["plan"]["num_sequences"] == 2
     assert tables_markdown(report, command="x").count("| GenHOI (full) |") == 3
+
+
+@pytest.mark.parametrize("argv,message", [
+    (["eval"], "genhoi eval needs --out DIR"),
+    (["eval", "--out", "unused", "--num-sequences", "1"], "num_sequences must be in [2, reference_sequences=200]"),
+])
+def test_cli_refuses_bad_plans_with_one_line(argv, message, capsys, tmp_path, monkeypatch):
+    from genhoi_core.cli import main
+
+    monkeypatch.chdir(tmp_path)
+    assert main(argv) == 2
+    assert message in capsys.readouterr().err
+    assert not (tmp_path / "unused").exists()  # refused before building any split

@@ -16,7 +16,7 @@ interpolation with the shipped weights; Tables 4-5: the K and conditioning ablat
 with an equal budget (weights/ablations, scripts/train_ablations.sh). Metrics: FS, top-3
 R-precision and FID (text-motion extractor), contact P/R/F1 and C%, P_hand, MPJPE, T_root,
 T_obj (cm), O_obj (unitless). Seeds are fixed; writes OUT/tables.md and OUT/tables.json.
-Full run: 64 sequences per split, ablations on seen + unseen (about 11 min on 2 CPU cores);
+Full run: 64 sequences per split, ablations on seen + unseen (about 10 min on 2 CPU cores);
 --quick: 8 sequences, ablations on unseen only (a few minutes)."""
 
 
