@@ -259,6 +259,7 @@ class GenHOIPipeline:
         features[keyframes, rep.OBJECT_ROT6D] = torch.as_tensor(rotations.matrix_to_rot6d(obj_rot_c),
                                                                 dtype=torch.float32)
         kf = torch.as_tensor(keyframes, device=self.device)[None]
+        normalized = normalizer.normalize(features)  # its keyframe rows hold the stage-1 poses
         cond_args = {"text_emb": text_emb, "bps": geometry.bps.reshape(1, -1).to(self.device)}
         if model.config.contact_aware:
             human = frame.to_canonical_points(surface.pose_frames(window, keyframes)[0])
@@ -269,13 +270,13 @@ class GenHOIPipeline:
                                        sampling=model.config.point_sampling, generator=generator)
             cond_args.update(keyframes=kf, contact_points=points[None].to(self.device))
         if model.config.keyframe_poses:
-            cond_args.update(keyframes=kf, keyframe_x0=normalizer.normalize(features)[None].to(self.device))
+            cond_args.update(keyframes=kf, keyframe_x0=normalized[None].to(self.device))
         known_x0 = None
         if known is not None:
             known_x0 = normalizer.normalize(torch.as_tensor(rep.sequence_to_features(known, frame)))
         keyframe_x0 = None
         if sampler.keyframe_imputation:
-            keyframe_x0 = (torch.as_tensor(keyframes), normalizer.normalize(features)[keyframes])
+            keyframe_x0 = (torch.as_tensor(keyframes), normalized[keyframes])
         x = self._sample(model, normalizer, cond_args, generator, sampler, callback, known_x0,
                          geometry.ca_points, stage="diffusion", keyframe_x0=keyframe_x0)
         return rep.features_to_sequence(normalizer.denormalize(x[0]), frame, fps=window.fps, text=text,

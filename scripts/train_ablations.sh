@@ -7,8 +7,8 @@
 # K = 5 ("k5") is trained here too, with the same budget, so that each row differs from
 # it only by the ablated part (the shipped contactdm_small trained longer). The
 # settings are those of the shipped small model: batch 16, lr 3e-4, EMA 0.95, seed 0.
-# On the 2-core development CPU each variant takes about 13 minutes (2 steps/s with
-# two variants side by side, 1 thread each).
+# On the 2-core development CPU each variant took 8-19 minutes (1.6-3.3 steps/s with
+# two runs side by side, 1 thread each).
 set -euo pipefail
 cd "$(dirname "${BASH_SOURCE[0]}")/.."
 DATA="${1:-data/train1k}"

@@ -48,6 +48,18 @@ def ros_context():
         context.try_shutdown()
 
 
+@pytest.fixture
+def graph(ros_context):
+    """A test_ros_nodes.Graph (nodes on one spinning executor + an action client), closed after the test."""
+    from test_ros_nodes import Graph
+
+    g = Graph(ros_context)
+    try:
+        yield g
+    finally:
+        g.close()
+
+
 @pytest.fixture(scope="session")
 def data_dir(tmp_path_factory):
     """6 generated sequences + a random text-embedding cache (so MiniLM is never loaded)."""

@@ -23,7 +23,7 @@ import time
 import numpy as np
 import pytest
 
-from test_ros_nodes import (LATCHED, Graph, _box, _goal, _random_small_models, _static_sequence,  # noqa: E402
+from test_ros_nodes import (LATCHED, _box, _goal, _random_small_models, _static_sequence,  # noqa: E402
                             _wait)
 
 import psutil
@@ -60,15 +60,6 @@ def tiny_pipeline():
                           prior_normalizer=models["prior"][2])
     pipe.text_encoder.encode(["warm up"])
     return pipe
-
-
-@pytest.fixture
-def graph(ros_context):
-    g = Graph(ros_context)
-    try:
-        yield g
-    finally:
-        g.close()
 
 
 def _ok_goal(**fields):

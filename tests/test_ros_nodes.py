@@ -170,15 +170,6 @@ class Graph:
             node.destroy_node()
 
 
-@pytest.fixture
-def graph(ros_context):
-    g = Graph(ros_context)
-    try:
-        yield g
-    finally:
-        g.close()
-
-
 def _goal(mesh: ObjectMesh | None = None, **fields) -> GenerateHOI.Goal:
     goal = GenerateHOI.Goal(text="lift the box and put it down", seed=-1, guidance=-1, num_frames=40)
     if mesh is not None:

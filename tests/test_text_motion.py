@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 import torch
 
-from genhoi_core.evaluation.text_motion import (DEFAULT_WEIGHTS, TextMotionConfig, TextMotionExtractor,
+from genhoi_core.evaluation.text_motion import (DEFAULT_WEIGHTS, TextMotionConfig,
                                                 frechet_distance, load_text_motion, motion_embeddings,
                                                 motion_features, motion_metrics, r_precision, text_embeddings)
 
@@ -126,9 +126,6 @@ def test_shipped_extractor_ranks_ground_truth_texts_far_above_chance(data_dir, m
     assert set(metrics) == {"fid", "r_precision_top3", "r_precision_top3_gt"}
     assert abs(metrics["fid"]) < 1e-3 and metrics["r_precision_top3"] == metrics["r_precision_top3_gt"]
     text_emb = encoder.encode(texts)
-    extractor = TextMotionExtractor(model)  # the object view used by evaluation.tables
-    assert extractor.motion_metrics(sequences, text_emb, reference=extractor.motion_embeddings(sequences)) == \
-        pytest.approx({k: metrics[k] for k in ("fid", "r_precision_top3")}, abs=1e-6)
     text = text_embeddings(model, text_emb)
     top1 = r_precision(text, motion_embeddings(model, sequences), top_k=1)
     assert top1 >= 0.75, f"top-1 R-precision {top1} among {len(texts)} texts (chance {1 / len(texts):.2f})"

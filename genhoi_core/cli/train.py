@@ -229,11 +229,11 @@ def run(args) -> int:
 
         result = train_anchornet(args.data, out, config=config, contact_only=args.contact_only, **common)
     else:
-        from genhoi_core.training.contactdm import train_contactdm
+        from genhoi_core.training.contactdm import OBJECT_LOSS_WEIGHT, train_contactdm
 
+        weight = OBJECT_LOSS_WEIGHT if args.object_loss_weight is None else args.object_loss_weight
         result = train_contactdm(args.data, out, config=config, ema_decay=args.ema_decay, kind=args.kind,
-                                 **({"object_loss_weight": args.object_loss_weight}
-                                    if args.object_loss_weight is not None else {}), **common)
+                                 object_loss_weight=weight, **common)
     import os
 
     if int(os.environ.get("RANK", "0")) == 0:

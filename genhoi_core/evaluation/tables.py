@@ -23,11 +23,10 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-import numpy as np
-
 from genhoi_core.errors import GenHOIError
 from genhoi_core.metrics import aggregate, evaluate_sequence
 
+from . import text_motion as tm
 from .generation import METHODS, generate_methods, sampler_options
 
 
@@ -86,10 +85,13 @@ def ensure_split(data_dir: Path, split: EvalSplit, num: int) -> Path:
     return path
 
 
-def _method_metrics(generated, ground_truth, *, extractor, reference, text_emb) -> dict:
+def _method_metrics(generated, ground_truth, *, extractor, reference, text) -> dict:
+    """Per-sequence metrics averaged, plus FID against ``reference`` and R-precision with ``text``."""
     result = aggregate([evaluate_sequence(seq, gt) for seq, gt in zip(generated, ground_truth)])
     if extractor is not None:
-        result["mean"].update(extractor.motion_metrics(generated, text_emb, reference=reference))
+        motion = tm.motion_embeddings(extractor, generated)
+        result["mean"].update(fid=tm.frechet_distance(motion, reference),
+                              r_precision_top3=tm.r_precision(text, motion, top_k=3))
     return result
 
 
@@ -118,11 +120,12 @@ class TableRunner:
             for variant, pipeline in ablations.items():
                 out = generate_methods(pipeline, seq, sampler=sampler, seed=plan.seed + i, methods=("genhoi",))
                 generated[variant].append(out["genhoi"])
-        reference = text_emb = None
-        if self.extractor is not None:
-            reference = self.extractor.motion_embeddings([store.sequence(i) for i in range(plan.reference_sequences)])
-            text_emb = self.pipeline.text_encoder.encode([s.text for s in gt])
-        return {method: _method_metrics(seqs, gt, extractor=self.extractor, reference=reference, text_emb=text_emb)
+        reference = text = None
+        if self.extractor is not None:  # the first num_sequences of the reference set are gt
+            rest = [store.sequence(i) for i in range(plan.num_sequences, plan.reference_sequences)]
+            reference = tm.motion_embeddings(self.extractor, gt + rest)
+            text = tm.text_embeddings(self.extractor, self.pipeline.text_encoder.encode([s.text for s in gt]))
+        return {method: _method_metrics(seqs, gt, extractor=self.extractor, reference=reference, text=text)
                 for method, seqs in generated.items() if seqs}
 
 
@@ -132,15 +135,13 @@ def run_tables(plan: EvalPlan, *, data_dir: str | Path, weights_dir=None, ablati
     from genhoi_core.data.store import HOIStore
     from genhoi_core.pipeline import DEFAULT_WEIGHTS_DIR, GenHOIPipeline
 
-    from .text_motion import TextMotionExtractor
-
     start = time.perf_counter()
     data_dir = Path(data_dir)
     weights = Path(weights_dir) if weights_dir else DEFAULT_WEIGHTS_DIR
     ablation_dir = Path(ablation_dir) if ablation_dir else weights / "ablations"
     extractor_path = Path(extractor_dir) if extractor_dir else weights / "textmotion_small"
     pipeline = GenHOIPipeline.from_pretrained(weights)
-    extractor = TextMotionExtractor.load(extractor_path) if extractor_path.exists() else None
+    extractor = tm.load_text_motion(extractor_path) if extractor_path.exists() else None
     runner = TableRunner(pipeline, plan=plan, extractor=extractor, ablation_dir=ablation_dir, progress=progress)
     results, splits = {}, {}
     for split in TEST_SPLITS:
@@ -206,12 +207,7 @@ def write_report(report: dict, out_dir: str | Path, *, command: str) -> tuple[Pa
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     json_path, md_path = out / "tables.json", out / "tables.md"
-    json_path.write_text(json.dumps({**report, "command": command}, indent=2, default=_json_default))
+    json_path.write_text(json.dumps({**report, "command": command}, indent=2))
     md_path.write_text(tables_markdown(report, command=command))
     return json_path, md_path
 
-
-def _json_default(value):
-    if isinstance(value, np.generic):
-        return value.item()
-    raise TypeError(f"not JSON serialisable: {type(value).__name__}")

@@ -28,7 +28,7 @@ DEFAULT_WEIGHTS = Path(__file__).resolve().parents[1] / "weights" / "textmotion_
 R_PRECISION_BATCH = 32  # texts each motion is ranked among (its own + 31 others), as in Guo et al. 2022
 FID_EPS = 1e-6  # added to the covariance diagonals when their product has no finite square root
 
-__all__ = ["DEFAULT_WEIGHTS", "TextMotionConfig", "TextMotionEncoder", "TextMotionExtractor", "frechet_distance",
+__all__ = ["DEFAULT_WEIGHTS", "TextMotionConfig", "TextMotionEncoder", "frechet_distance",
            "load_text_motion", "motion_embeddings", "motion_features", "motion_metrics", "r_precision",
            "text_embeddings"]
 
@@ -142,25 +142,3 @@ def motion_metrics(model: TextMotionEncoder, generated, ground_truth, texts, *, 
     return {"fid": frechet_distance(gen, gt), "r_precision_top3": r_precision(text, gen, top_k=3, seed=seed),
             "r_precision_top3_gt": r_precision(text, gt, top_k=3, seed=seed)}
 
-
-class TextMotionExtractor:
-    """One loaded extractor behind methods, for callers that embed a reference set once (evaluation.tables)."""
-
-    def __init__(self, model: TextMotionEncoder):
-        self.model = model
-
-    @classmethod
-    def load(cls, path: str | Path = DEFAULT_WEIGHTS, *, device: str = "cpu") -> "TextMotionExtractor":
-        return cls(load_text_motion(path, device=device))
-
-    def motion_embeddings(self, sequences) -> np.ndarray:
-        return motion_embeddings(self.model, sequences)
-
-    def motion_metrics(self, generated, text_emb, *, reference: np.ndarray, seed: int = 0) -> dict:
-        """``fid`` of ``generated`` against ``reference`` motion embeddings and their ``r_precision_top3``.
-
-        ``text_emb[i]``: the (text_dim,) sentence embedding that ``generated[i]`` was made from.
-        """
-        gen = motion_embeddings(self.model, generated)
-        return {"fid": frechet_distance(gen, reference),
-                "r_precision_top3": r_precision(text_embeddings(self.model, text_emb), gen, top_k=3, seed=seed)}
