@@ -48,3 +48,11 @@ class FileFormatError(GenHOIError):
 
 class WeightsError(GenHOIError):
     """A checkpoint is missing, not safetensors, or does not match its config."""
+
+
+class OutputError(GenHOIError):
+    """An output path is empty, a link, not writable, or a folder that would be overwritten."""
+
+
+class IntegrityError(WeightsError):
+    """A shipped weight file does not match its sha256 in the manifest."""

@@ -18,9 +18,14 @@ import numpy as np
 
 from genhoi_core import rotations, skeleton
 from genhoi_core.errors import FileFormatError, SequenceError
+from genhoi_core.fileio import atomic_open
 
 FORMAT_VERSION = 1  # bump when the .npz layout changes; load() refuses other versions
-MAX_FPS = 1000.0  # Hz; anything above is a unit mistake (e.g. a period in ms)
+MIN_FPS = 1.0  # Hz; below it a 4 s window would ask the simulator for hours of steps
+MAX_FPS = 240.0  # Hz; above it is a unit mistake (motion capture tops out at 240 Hz)
+MAX_FRAMES = 36_000  # frames per sequence (20 min at 30 Hz, 2.5 min at 240 Hz), checked before reading arrays
+MAX_NPZ_BYTES = 512 * 2**20  # bytes, total decompressed size of a sequence .npz, checked from the zip directory
+_MAX_HEADER_BYTES = 2**20  # bytes, the JSON header member (text + metadata)
 _ORTHONORMAL_TOL = 1e-2  # max |R^T R - I| entry accepted for object rotations
 _MAX_TEXT_CHARS = 2000  # longer descriptions are refused rather than silently cut
 
@@ -32,6 +37,28 @@ _ARRAY_SHAPES = {
     "object_rot": (3, 3),
     "contacts": (len(skeleton.CONTACT_NAMES),),
 }
+
+
+def check_fps(fps) -> float:
+    """``fps`` as a float in [MIN_FPS, MAX_FPS] Hz, else SequenceError naming the range."""
+    if isinstance(fps, (bool, np.bool_)):
+        raise SequenceError(f"fps must be a number, got {fps!r}")
+    try:
+        value = float(fps)
+    except (TypeError, ValueError):
+        raise SequenceError(f"fps must be a number, got {fps!r}") from None
+    if not np.isfinite(value) or not MIN_FPS <= value <= MAX_FPS:
+        raise SequenceError(f"fps must be in [{MIN_FPS:g}, {MAX_FPS:g}] Hz, got {fps!r}")
+    return value
+
+
+def check_num_frames(num_frames: int) -> int:
+    """``num_frames`` if within [1, MAX_FRAMES], else SequenceError naming the limit (call before allocating)."""
+    if num_frames < 1:
+        raise SequenceError("a sequence needs at least one frame")
+    if num_frames > MAX_FRAMES:
+        raise SequenceError(f"the sequence has {num_frames} frames, over the limit of {MAX_FRAMES}")
+    return int(num_frames)
 
 
 @dataclass
@@ -75,14 +102,8 @@ class HOISequence:
             if getattr(self, name).shape[0] != num_frames:
                 raise SequenceError(
                     f"{name} has {getattr(self, name).shape[0]} frames but joints has {num_frames}")
-        if num_frames < 1:
-            raise SequenceError("a sequence needs at least one frame")
-        try:
-            self.fps = float(self.fps)
-        except (TypeError, ValueError):
-            raise SequenceError(f"fps must be a number, got {self.fps!r}") from None
-        if not np.isfinite(self.fps) or not 0.0 < self.fps <= MAX_FPS:
-            raise SequenceError(f"fps must be in (0, {MAX_FPS:g}] Hz, got {self.fps}")
+        check_num_frames(num_frames)
+        self.fps = check_fps(self.fps)
         if not isinstance(self.text, str):
             raise SequenceError(f"text must be a str, got {type(self.text).__name__}")
         if len(self.text) > _MAX_TEXT_CHARS:
@@ -175,11 +196,8 @@ class HOISequence:
                   "object_mesh_uri": self.object_mesh_uri, "object_mesh_sha256": self.object_mesh_sha256,
                   "object_name": getattr(self.object_mesh, "name", ""), "joint_names": list(skeleton.JOINT_NAMES),
                   "contact_names": list(skeleton.CONTACT_NAMES), "metadata": self.metadata}
-        try:
-            with open(path, "wb") as stream:
-                np.savez_compressed(stream, header=np.array(json.dumps(header)), **arrays)
-        except OSError as err:
-            raise FileFormatError(f"cannot write sequence to {path}: {err.strerror or err}") from None
+        with atomic_open(path) as stream:
+            np.savez_compressed(stream, header=np.array(json.dumps(header)), **arrays)
         return path
 
     @classmethod
@@ -190,34 +208,90 @@ class HOISequence:
             raise FileFormatError(f"{path} is a directory, expected a .npz sequence file")
         if not path.is_file():
             raise FileFormatError(f"{path} does not exist")
-        try:
-            with np.load(path, allow_pickle=False) as data:
-                contents = {key: data[key] for key in data.files}
-        except (zipfile.BadZipFile, ValueError, OSError, EOFError) as err:
-            raise FileFormatError(f"{path} is not a readable .npz file (truncated or corrupt?): {err}") from None
-        if "header" not in contents:
-            raise FileFormatError(f"{path} has no genhoi header; is it an HOI sequence file?")
-        try:
-            header = json.loads(str(contents["header"]))
-        except ValueError as err:
-            raise FileFormatError(f"{path} has a corrupt genhoi header (not JSON: {err})") from None
-        if not isinstance(header, dict):
-            raise FileFormatError(f"{path} has a corrupt genhoi header (a JSON {type(header).__name__}, "
-                                  "expected an object)")
-        version = header.get("format_version")
-        if version != FORMAT_VERSION:
-            raise FileFormatError(f"{path} has format version {version}; this genhoi reads version {FORMAT_VERSION}")
+        header, contents = _read_limited_npz(path)
         missing = [name for name in _ARRAY_SHAPES if name not in contents]
         if missing:
             raise FileFormatError(f"{path} lacks arrays {missing}")
         mesh = None
-        if "object_vertices" in contents:
+        if "object_vertices" in contents or "object_faces" in contents:
             from genhoi_core.geometry.mesh import ObjectMesh
 
-            mesh = ObjectMesh.from_arrays(contents["object_vertices"], contents["object_faces"],
-                                          name=header.get("object_name", ""))
+            mesh = ObjectMesh.from_arrays(contents.get("object_vertices"), contents.get("object_faces"),
+                                          name=str(header.get("object_name", "")))
+        metadata = header.get("metadata", {})
+        if not isinstance(metadata, dict):
+            raise FileFormatError(f"{path}: header field 'metadata' must be a JSON object")
         return cls(**{name: contents[name] for name in _ARRAY_SHAPES}, fps=header["fps"], text=header["text"],
                    object_mesh=mesh, object_mesh_uri=header.get("object_mesh_uri", ""),
                    object_mesh_sha256=header.get("object_mesh_sha256", ""),
                    rest_offsets=contents.get("rest_offsets", skeleton.REST_OFFSETS),
-                   metadata=header.get("metadata", {}))
+                   metadata=metadata)
+
+
+def _npy_shape(archive: zipfile.ZipFile, info: zipfile.ZipInfo, path: Path) -> tuple:
+    """Shape of one .npy member from its header alone (no array data is read)."""
+    try:
+        with archive.open(info) as member:
+            version = np.lib.format.read_magic(member)
+            if version == (1, 0):
+                shape, _, dtype = np.lib.format.read_array_header_1_0(member)
+            else:
+                shape, _, dtype = np.lib.format.read_array_header_2_0(member)
+    except (ValueError, OSError, EOFError, zipfile.BadZipFile) as err:
+        raise FileFormatError(f"{path}: member {info.filename} is not a .npy array: {err}") from None
+    if dtype.hasobject:
+        raise FileFormatError(f"{path}: member {info.filename} holds Python objects; refused (no pickle)")
+    return shape
+
+
+def _read_limited_npz(path: Path) -> tuple[dict, dict]:
+    """(header, arrays) of a sequence .npz, refusing oversized content before it is decompressed.
+
+    Checks, in order, from the zip directory and the .npy headers: total
+    decompressed size <= MAX_NPZ_BYTES; the JSON header (<= 1 MiB) with a format
+    version, fps in [MIN_FPS, MAX_FPS] and a text; every array <= MAX_FRAMES rows.
+    """
+    try:
+        with zipfile.ZipFile(path) as archive:
+            infos = {info.filename.removesuffix(".npy"): info for info in archive.infolist()}
+            total = sum(info.file_size for info in infos.values())
+            if total > MAX_NPZ_BYTES:
+                raise FileFormatError(f"{path}: decompresses to {total} bytes, over the limit of {MAX_NPZ_BYTES}")
+            if "header" not in infos:
+                raise FileFormatError(f"{path} has no genhoi header; is it an HOI sequence file?")
+            header = _parse_header(archive, infos["header"], path)
+            for name, info in infos.items():
+                shape = _npy_shape(archive, info, path)
+                if shape and shape[0] > MAX_FRAMES and name in _ARRAY_SHAPES:
+                    raise SequenceError(f"{path}: {name} has {shape[0]} frames, over the limit of {MAX_FRAMES}")
+            with np.load(path, allow_pickle=False) as data:
+                contents = {key: data[key] for key in data.files if key != "header"}
+    except (zipfile.BadZipFile, zipfile.LargeZipFile, ValueError, OSError, EOFError, KeyError) as err:
+        if isinstance(err, (FileFormatError, SequenceError)):
+            raise
+        raise FileFormatError(f"{path} is not a readable .npz file (truncated or corrupt?): {err}") from None
+    return header, contents
+
+
+def _parse_header(archive: zipfile.ZipFile, info: zipfile.ZipInfo, path: Path) -> dict:
+    if info.file_size > _MAX_HEADER_BYTES:
+        raise FileFormatError(f"{path}: header is {info.file_size} bytes, over the limit of {_MAX_HEADER_BYTES}")
+    with archive.open(info) as member:
+        raw = np.lib.format.read_array(member, allow_pickle=False)
+    try:
+        header = json.loads(str(raw))
+    except ValueError as err:
+        raise FileFormatError(f"{path} has a corrupt genhoi header (not JSON: {err})") from None
+    if not isinstance(header, dict):
+        raise FileFormatError(f"{path} has a corrupt genhoi header (a JSON {type(header).__name__}, "
+                              "expected an object)")
+    version = header.get("format_version")
+    if version != FORMAT_VERSION:
+        raise FileFormatError(f"{path} has format version {version}; this genhoi reads version {FORMAT_VERSION}")
+    for key in ("fps", "text"):
+        if key not in header:
+            raise FileFormatError(f"{path}: header lacks the field {key!r}")
+    if not isinstance(header["text"], str):
+        raise FileFormatError(f"{path}: header field 'text' must be a string")
+    check_fps(header["fps"])
+    return header

@@ -6,7 +6,7 @@ import pytest
 import trimesh
 
 from genhoi_core import rotations, skeleton
-from genhoi_core.errors import FileFormatError, SequenceError
+from genhoi_core.errors import FileFormatError, OutputError, SequenceError
 from genhoi_core.geometry.mesh import ObjectMesh
 from genhoi_core.sequence import FORMAT_VERSION, HOISequence
 
@@ -36,7 +36,9 @@ def test_construction_from_local_rotations_runs_fk():
     ("joints", np.zeros((10, 23, 3)), r"joints must have shape \(T, 24, 3\), got \(10, 23, 3\)"),
     ("contacts", np.full((10, 4), 1.5), r"contacts must be probabilities in \[0, 1\]"),
     ("object_pos", np.zeros((9, 3)), "object_pos has 9 frames but joints has 10"),
-    ("fps", 0.0, r"fps must be in \(0, 1000\] Hz"),
+    ("fps", 0.0, r"fps must be in \[1, 240\] Hz"),
+    ("fps", 0.01, r"fps must be in \[1, 240\] Hz"),
+    ("fps", 1000.0, r"fps must be in \[1, 240\] Hz"),
     ("fps", float("nan"), "fps must be in"),
     ("text", 42, "text must be a str"),
     ("object_rot", np.tile(np.diag([1.0, 1.0, -1.0]), (10, 1, 1)), "proper rotation"),
@@ -92,7 +94,7 @@ def test_load_refuses_bad_files(tmp_path):
 
 
 def test_unwritable_destination_is_a_clear_error(tmp_path):
-    with pytest.raises(FileFormatError, match="cannot write sequence"):
+    with pytest.raises(OutputError, match="cannot write .*seq.npz: No such file"):
         make_sequence().save_npz(tmp_path / "missing_dir" / "seq.npz")
 
 

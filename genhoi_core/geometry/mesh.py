@@ -15,6 +15,7 @@ defect                                      exception
 no vertices or no faces                     :class:`EmptyMeshError`
 NaN / inf vertex coordinates                :class:`NonFiniteMeshError`
 more faces than ``max_faces``               :class:`MeshTooLargeError`
+more vertices than 3 x ``max_faces``        :class:`MeshTooLargeError`
 file bigger than ``max_file_bytes``         :class:`MeshTooLargeError`
 face index < 0 or >= number of vertices     :class:`MeshError` (no finer class)
 all vertices identical / all faces zero-    :class:`DegenerateMeshError`
@@ -59,6 +60,7 @@ __all__ = [
     "DEFAULT_MAX_EXTENT_M",
     "DEFAULT_MAX_FACES",
     "DEFAULT_MAX_FILE_BYTES",
+    "DEFAULT_MAX_VERTICES",
     "DEFAULT_MIN_EXTENT_M",
     "SUPPORTED_SUFFIXES",
     "ObjectMesh",
@@ -66,6 +68,8 @@ __all__ = [
 
 DEFAULT_MAX_FACES = 200_000  # faces; bounds the cost of brute-force SDF queries and sampling
 DEFAULT_MAX_FILE_BYTES = 128 * 2**20  # bytes, files above this are refused before parsing
+_VERTICES_PER_FACE = 3  # a mesh of F triangles references at most 3F vertices; more are refused, not held
+DEFAULT_MAX_VERTICES = _VERTICES_PER_FACE * DEFAULT_MAX_FACES  # vertices, the limit at the default max_faces
 DEFAULT_MIN_EXTENT_M = 0.01  # metres, largest side of the smallest plausible object (1 cm)
 DEFAULT_MAX_EXTENT_M = 3.0  # metres, largest side of the largest object a person moves (3 m)
 SUPPORTED_SUFFIXES = (".obj", ".stl", ".ply", ".glb", ".off")  # formats read through trimesh
@@ -162,7 +166,12 @@ class ObjectMesh:
         faces). ``scale`` multiplies the vertices before validation, so a mesh in
         millimetres is accepted with ``scale=0.001``.
         """
-        vertices = _as_vertex_array(vertices, label=_label(name, source_uri))
+        label = _label(name, source_uri)
+        if faces is None:
+            raise EmptyMeshError(f"{label}: has vertices but no faces; a mesh needs at least one triangle")
+        _check_limits(max_faces, min_extent_m, max_extent_m)
+        _check_sizes(label, _length(vertices), _length(faces), max_faces)
+        vertices = _as_vertex_array(vertices, label=label)
         return cls(
             vertices=vertices * _check_scale_factor(scale), faces=faces, name=name,
             source_uri=source_uri, max_faces=max_faces, min_extent_m=min_extent_m,
@@ -261,6 +270,7 @@ class ObjectMesh:
             )
         label = f"mesh file {path}"
         vertices, faces = np.asarray(loaded.vertices), np.asarray(loaded.faces)
+        _check_sizes(label, len(vertices), len(faces), max_faces)
         if len(vertices) == 0 or len(faces) == 0:
             raise EmptyMeshError(
                 f"{label}: holds {len(vertices)} vertices and {len(faces)} faces;"
@@ -587,6 +597,28 @@ def _check_count(what: str, value: Any, *, minimum: int) -> int:
     return int(value)
 
 
+def _length(values: Any) -> int:
+    """Rows of an array-like without converting it (0 when it has no length)."""
+    try:
+        return len(values)
+    except TypeError:
+        return 0
+
+
+def _check_sizes(label: str, num_vertices: int, num_faces: int, max_faces: int) -> None:
+    if num_faces > max_faces:
+        raise MeshTooLargeError(
+            f"{label}: has {num_faces} faces, over the limit of {max_faces}"
+            " (decimate it or raise max_faces)"
+        )
+    max_vertices = _VERTICES_PER_FACE * max_faces
+    if num_vertices > max_vertices:
+        raise MeshTooLargeError(
+            f"{label}: has {num_vertices} vertices, over the limit of {max_vertices}"
+            f" ({_VERTICES_PER_FACE} x max_faces)"
+        )
+
+
 def _as_vertex_array(vertices: Any, *, label: str) -> np.ndarray:
     try:
         arr = np.asarray(vertices, dtype=np.float64)
@@ -616,16 +648,13 @@ def _validated_arrays(
     vertices: Any, faces: Any, *, label: str, max_faces: int, min_extent_m: float, max_extent_m: float,
 ) -> tuple[np.ndarray, np.ndarray, int]:
     """Runs every check in a fixed order; returns (vertices, faces, num_dropped)."""
+    if faces is None:
+        raise EmptyMeshError(f"{label}: has vertices but no faces; a mesh needs at least one triangle")
+    # Cheap size check first, before any conversion or per-face work.
+    _check_sizes(label, _length(vertices), _length(faces), max_faces)
     vertices = _as_vertex_array(vertices, label=label).copy()
     faces = _as_face_array(faces, label=label)
     num_vertices, num_faces = len(vertices), len(faces)
-
-    # Cheap size check first, before any per-face work.
-    if num_faces > max_faces:
-        raise MeshTooLargeError(
-            f"{label}: has {num_faces} faces, over the limit of {max_faces}"
-            " (decimate it or raise max_faces)"
-        )
 
     finite = np.isfinite(vertices)
     if not finite.all():
