@@ -128,3 +128,29 @@ def test_bad_arguments():
         generate_sequence(0, split="train")
     with pytest.raises(GenHOIError, match="seed"):
         generate_sequence(-1)
+
+
+# Values recorded before the interaction scripts moved into one module per type
+# (genhoi_core/data/types/); the move must not change a single sequence.
+_REGRESSION = [
+    ("lift_put_down", 0, "seen", "ball_07", "Lift the ball with both hands and put it back down.",
+     [0.152701, 1.338255, 0.152188], [-0.277433, 0.981726, 0.729718]),
+    ("lift_carry", 101, "unseen", "stool_11", "Lift the stool and carry it while turning right and put it down.",
+     [1.884472, 0.736593, 0.478561], [1.473765, -0.794547, 0.819069]),
+    ("push", 2, "seen", "chair_01", "Push the chair forward.",
+     [-1.123327, -0.617597, 0.439038], [-0.53937, 0.80231, 0.730984]),
+    ("pull", 203, "cross_dataset", "pb_random_219", "Drag the object backwards.",
+     [0.931844, -1.497894, 0.175402], [1.034252, -1.570902, 0.504161]),
+    ("pick_place", 4, "seen", "ball_11", "Pick up the ball with your left hand and place it in front of you.",
+     [0.04141, 1.030492, 0.142024], [0.250447, 1.783, 0.939204]),
+    ("rotate", 105, "unseen", "stool_07", "Rotate the stool to the right on the floor.",
+     [0.336613, -0.643915, 0.384899], [0.550412, -1.105171, 0.908821]),
+]
+
+
+@pytest.mark.parametrize("inter, seed, split, name, text, obj_end, pelvis_60", _REGRESSION)
+def test_same_sequences_as_before_the_type_registry(inter, seed, split, name, text, obj_end, pelvis_60):
+    seq = generate_sequence(seed, interaction=inter, split=split)
+    assert seq.metadata["object_name"] == name and seq.text == text
+    np.testing.assert_allclose(seq.object_pos[-1], obj_end, atol=2e-6)
+    np.testing.assert_allclose(seq.joints[60, 0], pelvis_60, atol=2e-6)

@@ -10,11 +10,12 @@ package generates (docs/data.md)::
 
 from genhoi_core.data.generator import (GenerationError, foot_sliding, generate_sequence,  # noqa: F401
                                         physical_checks)
-from genhoi_core.data.interactions import INTERACTIONS  # noqa: F401
+from genhoi_core.data.types import INTERACTIONS, TRAINING_INTERACTIONS, get_type  # noqa: F401
 from genhoi_core.data.objects import (SPLITS, LibraryObject, get_object, sample_object,  # noqa: F401
                                       split_object_names)
 from genhoi_core.data.static_poses import STATIC_KINDS, generate_static_pose  # noqa: F401
 
-__all__ = ["INTERACTIONS", "SPLITS", "STATIC_KINDS", "GenerationError", "LibraryObject", "foot_sliding",
+__all__ = ["INTERACTIONS", "SPLITS", "STATIC_KINDS", "TRAINING_INTERACTIONS", "get_type",
+           "GenerationError", "LibraryObject", "foot_sliding",
            "generate_sequence", "generate_static_pose", "get_object", "physical_checks", "sample_object",
            "split_object_names"]

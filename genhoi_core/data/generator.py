@@ -16,7 +16,8 @@ import numpy as np
 from genhoi_core.data import motion as M
 from genhoi_core.data import objects as O
 from genhoi_core.data import text as TX
-from genhoi_core.data.interactions import INTERACTIONS, SCRIPTS, PlanError, body_penetration, execute
+from genhoi_core.data.interactions import PlanError, body_penetration, execute
+from genhoi_core.data.types import INTERACTIONS, TRAINING_INTERACTIONS, get_type
 from genhoi_core.errors import GenHOIError
 from genhoi_core.sequence import HOISequence
 from genhoi_core.skeleton import BodyShape
@@ -60,14 +61,16 @@ def _jsonable(value):
     return value
 
 
-def _attempt(obj, interaction, sub, T, *, scripts=SCRIPTS):
-    """Draw a body, script ``interaction`` (looked up in ``scripts``), solve and check it.
+def _attempt(obj, interaction, sub, T, *, scripts=None):
+    """Draw a body, script ``interaction`` (the registered type's script, or ``scripts[interaction]``),
+    solve and check it.
 
     Raises PlanError when a rule fails; static poses (static_poses.py) pass their own scripts.
     """
     shape = sample_body(sub)
     limbs = M.Limbs.from_offsets(shape.offsets())
-    script = scripts[interaction](obj, limbs, sub, T)
+    make = scripts[interaction] if scripts is not None else get_type(interaction).script
+    script = make(obj, limbs, sub, T)
     exe = execute(script, limbs, sub, obj)
     if exe.max_contact_error > MAX_CONTACT_ERROR:
         raise PlanError(f"hand misses its contact target by {exe.max_contact_error:.3f} m")
@@ -99,7 +102,7 @@ def generate_sequence(seed: int, *, interaction: str | None = None, obj=None, sp
 
     Args:
         seed: non-negative int; same seed (and arguments) -> identical arrays.
-        interaction: one of INTERACTIONS, or None for a random one.
+        interaction: one of INTERACTIONS, or None for a random one (of TRAINING_INTERACTIONS).
         obj: a LibraryObject or object name to use, or None to draw from ``split``.
         split: "seen", "unseen" or "cross_dataset" (ignored when ``obj`` is given).
         num_frames: frames (>= 60 at 30 Hz; the scripts are designed for 120).
@@ -122,7 +125,8 @@ def generate_sequence(seed: int, *, interaction: str | None = None, obj=None, sp
         obj = O.get_object(obj)
     last_err = None
     if inter is None:  # drawn once, so retries do not bias the mix toward easy interactions
-        choices = obj.interactions if fixed else INTERACTIONS
+        choices = tuple(i for i in obj.interactions if i in TRAINING_INTERACTIONS) if fixed else \
+            TRAINING_INTERACTIONS
         inter = choices[int(rng.integers(len(choices)))]
     if fixed and inter not in obj.interactions:
         raise GenerationError(f"{obj.name} does not support {inter!r}; it supports {obj.interactions}")

@@ -251,9 +251,16 @@ class LibraryObject:
     nouns: tuple
     mass: str  # "small" or "large"
     grasp: GraspSpec
-    interactions: tuple
+    base_interactions: tuple  # of the first six types, from the category tables below
     parts: tuple | None = None  # analytic primitives in the canonical frame (procedural objects)
     _cache: dict = field(default_factory=dict, repr=False)
+    interactions: tuple = field(init=False)  # every registered type whose ``supports`` accepts this object
+
+    def __post_init__(self):
+        from genhoi_core.data.types import get_type, interaction_names
+
+        extra = tuple(n for n in interaction_names() if n not in self.base_interactions and get_type(n).supports(self))
+        self.interactions = tuple(self.base_interactions) + extra
 
     @property
     def vertices(self) -> np.ndarray:
@@ -514,7 +521,7 @@ def procedural_object(category: str, index: int) -> LibraryObject:
     if not small and grasp.one_hand is not None and "pick_place" not in inter:
         grasp = GraspSpec(grasp.two_hand, grasp.two_hand_band, None, grasp.one_hand_band, grasp.push_band)
     return LibraryObject(name=name, category=category, split=split, uri=uri, mesh=mesh, nouns=info["nouns"],
-                         mass="small" if small else "large", grasp=grasp, interactions=tuple(inter), parts=parts)
+                         mass="small" if small else "large", grasp=grasp, base_interactions=tuple(inter), parts=parts)
 
 
 # --- cross-dataset objects (pybullet_data) --------------------------------------------------
@@ -601,7 +608,7 @@ def cross_dataset_object(name: str) -> LibraryObject:
     if mesh.extent[2] < _MIN_PUSH_HEIGHT:
         inter = tuple(i for i in inter if i not in ("push", "pull"))
     return LibraryObject(name=name, category="pybullet", split="cross_dataset", uri=path, mesh=mesh,
-                         nouns=nouns, mass="large" if large else "small", grasp=spec, interactions=inter)
+                         nouns=nouns, mass="large" if large else "small", grasp=spec, base_interactions=inter)
 
 
 _MAX_CROSS_FACES = 1500

@@ -1,0 +1,56 @@
+"""What one interaction type of the procedural generator is made of.
+
+An :class:`InteractionType` bundles everything that differs between types, so a
+new type is one module under ``genhoi_core/data/types/`` plus one line in
+``types/__init__.py``:
+
+* ``script(obj, limbs, rng, T) -> Script``: the object trajectory, body path,
+  grasps and contact intervals (machinery in :mod:`genhoi_core.data.interactions`);
+* ``texts(noun, alt_noun, params) -> list[str]``: >= 3 paraphrases that name the
+  action with this type's own verbs;
+* ``supports(obj) -> bool``: whether a library object can take this type;
+* ``compliance(seq) -> ComplianceCheck``: the rule that says whether a sequence
+  did what the text asked (:mod:`genhoi_core.metrics.compliance`);
+* ``prototypes``: script-parameter sets whose texts (with a generic noun) form
+  the type's paraphrase set, which the compliance metric matches a free text
+  against through the text encoder.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Callable
+
+GENERIC_NOUNS = ("object", "box", "chair")  # nouns of the prototype texts (a library-wide mix)
+
+
+@dataclass(frozen=True)
+class InteractionType:
+    name: str
+    summary: str  # one line: what happens
+    script: Callable  # (LibraryObject, Limbs, rng, T) -> interactions.Script
+    texts: Callable  # (noun, alt_noun, params) -> list[str]
+    supports: Callable  # (LibraryObject) -> bool
+    compliance: Callable  # (HOISequence) -> metrics.compliance.ComplianceCheck
+    prototypes: tuple = field(default_factory=lambda: ({},))  # params dicts for the paraphrase set
+    in_training: bool = True  # drawn by generate_sequence(interaction=None) / genhoi data build
+
+    def prototype_texts(self) -> list[str]:
+        """The type's paraphrase set: every text of every prototype, with GENERIC_NOUNS."""
+        out = []
+        for params in self.prototypes:
+            for noun in GENERIC_NOUNS:
+                out += self.texts(noun, noun, params)
+        return list(dict.fromkeys(out))
+
+
+def turn_word(turn: float) -> str | None:
+    """'left' for a positive (counter-clockwise) turn, 'right' for a negative one, None for straight."""
+    if abs(turn) < 1e-6:
+        return None
+    return "left" if turn > 0 else "right"
+
+
+def base_affordance(name: str) -> Callable:
+    """``supports`` of the first six types: the object library's own per-category table lists them."""
+    return lambda obj: name in obj.base_interactions
