@@ -24,7 +24,7 @@ follows its generated trajectory. Exit status 0 plausible, 1 implausible, 2 erro
 
 def add_parser(subparsers) -> argparse.ArgumentParser:
     """Register ``sim`` (with subcommand ``check``) on an argparse subparsers object."""
-    from genhoi_core.simulation.model import DEFAULT_DENSITY_KG_M3
+    from genhoi_core.simulation.defaults import DEFAULT_DENSITY_KG_M3  # light: no MuJoCo/torch import
 
     parser = subparsers.add_parser("sim", help="MuJoCo physical plausibility check", description=_DESCRIPTION,
                                    formatter_class=argparse.RawDescriptionHelpFormatter)

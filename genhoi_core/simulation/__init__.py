@@ -9,14 +9,26 @@ See ``plausibility.py`` for what is checked and ``model.py`` for the MuJoCo mode
 object). docs/simulation.md has the details and the defaults.
 """
 
-from genhoi_core.simulation.model import (SimModel, build_model, humanoid_mjcf, object_physics, scene_mjcf,
-                                          sim_dir)
-from genhoi_core.simulation.plausibility import (PlausibilityReport, PlausibilityThresholds, SimSettings, SimTrace,
-                                                 check_plausibility, check_plausibility_with_trace,
-                                                 foot_sliding_cm_per_frame)
+import importlib
 
-__all__ = [
-    "PlausibilityReport", "PlausibilityThresholds", "SimModel", "SimSettings", "SimTrace", "build_model",
-    "check_plausibility", "check_plausibility_with_trace", "foot_sliding_cm_per_frame", "humanoid_mjcf",
-    "object_physics", "scene_mjcf", "sim_dir",
-]
+# Loaded on first use (PEP 562), so that ``genhoi_core.simulation.defaults`` -- all the
+# command-line parser needs -- does not import MuJoCo and torch.
+_EXPORTS = {
+    "SimModel": "model", "build_model": "model", "humanoid_mjcf": "model", "object_physics": "model",
+    "scene_mjcf": "model", "sim_dir": "model",
+    "PlausibilityReport": "plausibility", "PlausibilityThresholds": "plausibility", "SimSettings": "plausibility",
+    "SimTrace": "plausibility", "check_plausibility": "plausibility",
+    "check_plausibility_with_trace": "plausibility", "foot_sliding_cm_per_frame": "plausibility",
+}
+__all__ = sorted(_EXPORTS)
+
+
+def __getattr__(name: str):
+    module = _EXPORTS.get(name)
+    if module is None:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    return getattr(importlib.import_module(f"{__name__}.{module}"), name)
+
+
+def __dir__():
+    return sorted(set(globals()) | set(_EXPORTS))

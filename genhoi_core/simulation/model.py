@@ -55,6 +55,7 @@ import numpy as np
 
 from genhoi_core import body, rotations, skeleton
 from genhoi_core.errors import GenHOIError, MeshError
+from genhoi_core.simulation.defaults import DEFAULT_DENSITY_KG_M3
 
 # ----------------------------------------------------------------------------- constants
 
@@ -68,7 +69,6 @@ HAND_POINT_SUFFIX = "_point"
 GRASP_WELD_PREFIX = "grasp_"
 HAND_POINT_RADIUS_M = 1e-3  # the point geom's radius; added back to distances
 
-DEFAULT_DENSITY_KG_M3 = 500.0  # about wood; hollow objects are lighter (CLI --density)
 DEFAULT_MAX_HULLS = 16  # cap on CoACD convex pieces (collision cost grows with it)
 CONVEX_VOLUME_RATIO = 0.97  # mesh volume / hull volume above this: treat the mesh as convex
 COACD_THRESHOLD = 0.05  # CoACD concavity threshold (its default)
