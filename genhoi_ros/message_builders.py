@@ -8,7 +8,8 @@ read, so the node files only wire topics to these functions:
   (names/angles from :mod:`genhoi_core.export.ros_layout`), ``geometry_msgs/
   PoseStamped``/``TransformStamped`` of the object and a ``visualization_msgs/
   MarkerArray`` (skeleton LINE_LIST + SPHERE_LIST, object TRIANGLE_LIST posed at
-  the object pose), the same layout as the MCAP export;
+  the object pose, the capsule body as CYLINDER + SPHERE markers), the same
+  layout as the MCAP export;
 * :func:`plausibility_report_msg` / :func:`diagnostic_array_msg` /
   :func:`error_diagnostic_array_msg`: the replay node's outputs;
 * :func:`request_from_goal`, :class:`ProgressTracker`, :func:`error_code_for`,
@@ -27,7 +28,7 @@ from typing import Callable
 import numpy as np
 
 from genhoi_core import rotations
-from genhoi_core.errors import (FileFormatError, GenHOIError, MeshError, MeshTooLargeError, SequenceError,
+from genhoi_core.errors import (FileFormatError, GenHOIError, MeshError, SequenceError,
                                 SkeletonError, WeightsError)
 from genhoi_core.export import ros_layout
 from genhoi_core.geometry.mesh import ObjectMesh
@@ -52,6 +53,7 @@ Result = GenerateHOI.Result
 DIAGNOSTIC_NAME = "genhoi: plausibility"
 HARDWARE_ID = "genhoi"
 OBJECT_FRAME = "genhoi_object"  # TF child frame of the object pose (canonical mesh frame)
+MAX_CANDIDATES = 16  # best-of-N candidates a goal may ask for (GenerateHOI.candidates, docs/ros.md)
 
 
 # ----------------------------------------------------------------------------- parameters
@@ -99,6 +101,7 @@ class GenerationRequest:
     num_frames: int
     seed: int
     sampler: SamplerOptions
+    candidates: int = 0  # best-of-N; 0 = the pipeline's default (not passed)
 
     def kwargs(self) -> dict:
         return {"motion": self.motion, "num_frames": self.num_frames, "seed": self.seed, "sampler": self.sampler}
@@ -132,9 +135,12 @@ def request_from_goal(goal, *, defaults: GeneratorDefaults, load_mesh: Callable[
     sampler = _guarded(Result.INVALID_OPTIONS, "sampler options", lambda: sampler_options(
         goal.sampler or defaults.sampler, goal.sampler_steps or defaults.sampler_steps,
         defaults.guidance if goal.guidance == -1 else goal.guidance == 1))
+    if not 0 <= goal.candidates <= MAX_CANDIDATES:
+        raise RequestError(Result.INVALID_OPTIONS, f"candidates must be 0 (pipeline default) or 1..{MAX_CANDIDATES}, "
+                                                   f"got {goal.candidates}")
     if goal.object_mesh.vertices or goal.object_mesh.triangles:
-        mesh = _guarded(Result.INVALID_MESH, "object_mesh", lambda: _checked_faces(
-            msg_to_mesh(goal.object_mesh, name="goal_mesh"), max_faces))
+        mesh = _guarded(Result.INVALID_MESH, "object_mesh", lambda: msg_to_mesh(
+            goal.object_mesh, name="goal_mesh", max_faces=max_faces))
     elif goal.object_mesh_uri:
         mesh = _guarded(Result.INVALID_MESH, "object_mesh_uri", lambda: load_mesh(goal.object_mesh_uri))
     else:
@@ -145,13 +151,8 @@ def request_from_goal(goal, *, defaults: GeneratorDefaults, load_mesh: Callable[
         motion = _guarded(Result.INVALID_MOTION, "human_motion", lambda: msg_to_sequence(goal.human_motion))
     return GenerationRequest(text=goal.text, mesh=mesh, motion=motion,
                              num_frames=int(goal.num_frames) or WINDOW_FRAMES,
-                             seed=defaults.seed if goal.seed == -1 else int(goal.seed), sampler=sampler)
-
-
-def _checked_faces(mesh: ObjectMesh, max_faces: int) -> ObjectMesh:
-    if mesh.faces.shape[0] > max_faces:
-        raise MeshTooLargeError(f"the mesh has {mesh.faces.shape[0]} faces; the limit (max_mesh_faces) is {max_faces}")
-    return mesh
+                             seed=defaults.seed if goal.seed == -1 else int(goal.seed), sampler=sampler,
+                             candidates=int(goal.candidates))
 
 
 def error_code_for(err: BaseException) -> int:
@@ -303,6 +304,10 @@ class TrajectoryFrames:
             obj.pose = _pose(self.seq.object_pos[i], self.quats[i])
             obj.points = self._object_points
             markers.append(obj)
+        for c in ros_layout.capsule_markers(self.seq, i):  # the capsule body MuJoCo simulates
+            part = _marker(ros_layout.BODY_MARKER_NS, c.marker_id, c.kind, header, scale=c.scale, color=c.rgba)
+            part.pose = _pose(c.position, c.quat_xyzw)
+            markers.append(part)
         return MarkerArray(markers=markers)
 
 

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 import trimesh
 
-from genhoi_core import rotations, skeleton
+from genhoi_core import body, rotations, skeleton
 from genhoi_core.errors import FileFormatError, GenHOIError, SkeletonError
 from genhoi_core.export import mcap_writer, ros_layout
 from genhoi_core.export.render import render_gif, render_keyframes_png
@@ -170,8 +170,6 @@ def test_urdf_structure():
             limit = joint.find("limit")
             assert float(limit.get("lower")) < float(limit.get("upper")) and limit.get("effort") is not None
     # Each capsule of body.py is a cylinder + two spheres on its driver link.
-    from genhoi_core import body
-
     for part in body.BODY_PARTS:
         visuals = {v.get("name") for v in links[part.driver].findall("visual")}
         assert {f"{part.name}_cylinder", f"{part.name}_start", f"{part.name}_end"} <= visuals
@@ -262,7 +260,18 @@ def test_write_mcap_round_trip(tmp_path):
         decoded = rotations.quat_xyzw_to_matrix(np.array([q.x, q.y, q.z, q.w]))
         assert np.allclose(decoded, seq.object_rot[i], atol=1e-5)
     markers = by_topic["/genhoi/markers"][20].ros_msg.markers
-    assert [(mk.ns, mk.type) for mk in markers] == [("genhoi/bones", 5), ("genhoi/joints", 7), ("genhoi/object", 11)]
+    assert [(mk.ns, mk.type) for mk in markers[:3]] == [("genhoi/bones", 5), ("genhoi/joints", 7),
+                                                         ("genhoi/object", 11)]
+    body_markers = markers[3:]
+    assert [(mk.ns, mk.type) for mk in body_markers] == [("genhoi/body", 3), ("genhoi/body", 2),
+                                                         ("genhoi/body", 2)] * len(body.BODY_PARTS)
+    ends = ros_layout.capsule_geometry(seq, 20).ends
+    shaft = body_markers[3 * body.part_index("left_thigh")]
+    axis = rotations.quat_xyzw_to_matrix(np.array([shaft.pose.orientation.x, shaft.pose.orientation.y,
+                                                   shaft.pose.orientation.z, shaft.pose.orientation.w]))[:, 2]
+    thigh = ends[body.part_index("left_thigh")]
+    assert np.allclose(axis * shaft.scale.z, thigh[1] - thigh[0], atol=1e-5)
+    assert shaft.scale.x == pytest.approx(2 * body.BODY_PARTS[body.part_index("left_thigh")].radius)
     joints_marker = markers[1]
     pts = np.array([[pt.x, pt.y, pt.z] for pt in joints_marker.points])
     assert np.allclose(pts, seq.joints[20], atol=1e-6)
@@ -300,7 +309,8 @@ def test_write_mcap_without_object(tmp_path):
     messages = _read_messages(mcap_writer.write_mcap(seq, tmp_path / "h.mcap"))
     topics = {m.channel.topic for m in messages}
     assert topics == {"/genhoi/joint_states", "/genhoi/markers", "/genhoi/text"}
-    assert all(len(m.ros_msg.markers) == 2 for m in messages if m.channel.topic == "/genhoi/markers")
+    assert all(len(m.ros_msg.markers) == 2 + 3 * len(body.BODY_PARTS) for m in messages
+               if m.channel.topic == "/genhoi/markers")
 
 
 def _installed_msg(short_name):

@@ -299,9 +299,10 @@ def test_topic_interface_publishes_and_streams_a_trajectory(graph, pipeline, tmp
         [(p.x, p.y, p.z) for p in meshes[-1].vertices], [t.vertex_indices for t in meshes[-1].triangles]).sha256
     _wait(lambda: len(joints) >= 5 and poses and markers, 10.0, "streamed frames")
     assert list(joints[0].name) == mb.ros_layout.joint_state_names() and len(joints[0].position) == 69
-    kinds = {m.ns: m.type for m in markers[0].markers}
-    assert kinds == {"genhoi/bones": Marker.LINE_LIST, "genhoi/joints": Marker.SPHERE_LIST,
-                     "genhoi/object": Marker.TRIANGLE_LIST}
+    kinds = {(m.ns, m.type) for m in markers[0].markers}
+    assert kinds == {("genhoi/bones", Marker.LINE_LIST), ("genhoi/joints", Marker.SPHERE_LIST),
+                     ("genhoi/object", Marker.TRIANGLE_LIST), ("genhoi/body", Marker.CYLINDER),
+                     ("genhoi/body", Marker.SPHERE)}
     assert poses[0].header.frame_id == "world"
     assert _wait(lambda: descriptions, 5.0, "robot_description")[0].data.lstrip().startswith("<")
 

@@ -1,15 +1,23 @@
 """Pictures of an HOISequence: an animated GIF (or MP4) and keyframe PNGs.
 
-matplotlib (Agg, no display needed) draws the skeleton as bone lines and joint
-dots -- wrist/hand (and ankle/toe) colours blend toward red with the contact
-probability, as in the ROS markers -- the object as a shaded, decimated mesh
-(at most :data:`MAX_RENDER_FACES` faces, posed per frame), and a floor grid at
-z = 0. The camera is fixed for the whole clip and frames the bounding box of
-everything that moves (all frames), so the action stays in view without the
-camera jittering. The title is the sequence text plus the time.
+matplotlib (Agg, no display needed) draws the **capsule body that the MuJoCo
+check simulates** (:mod:`genhoi_core.body`, posed by forward kinematics of the
+sequence's 6D rotations; geometry from :func:`ros_layout.capsule_geometry`, the
+same as the RViz markers), shaded by one light, with the hands and feet blended
+toward red with their contact probability. The object is a shaded, decimated
+mesh (at most :data:`MAX_RENDER_FACES` faces, posed per frame) whose faces near
+a hand in contact glow red too, over a floor grid at z = 0. Body and object
+faces are depth-sorted together (one polygon collection), and body faces turned
+away from the camera are culled. The camera is fixed for the whole clip and
+frames the bounding box of everything that moves (all frames), so the action
+stays in view without the camera jittering. The title is the sequence text plus
+the time.
 
-Speed: one figure is built and its artists are updated per image, so 60
-images of 480 x 480 px take a few seconds on one CPU core.
+MuJoCo's own offscreen renderer (an EGL or OSMesa OpenGL context) draws the
+same capsules in :func:`genhoi_core.simulation.render.render_video`; this module
+is the path that needs no OpenGL.
+
+Speed: one figure is built and its artists are updated per image.
 """
 
 from __future__ import annotations
@@ -30,12 +38,87 @@ _DPI = 100
 _GRID_STEP_M = 0.5  # floor grid spacing, metres
 _MARGIN_M = 0.25  # free space around the action bounds, metres
 _LIGHT = np.array([0.3, -0.5, 0.8]) / np.linalg.norm([0.3, -0.5, 0.8])
+_AMBIENT = 0.35  # unlit share of a face's colour (unitless)
 _TITLE_WIDTH = 60  # characters per title line
 _ZOOM = 1.2  # matplotlib's default 3D view leaves a wide empty border
+_CAPSULE_AROUND = 10  # polygon sides around each capsule
+_CAPSULE_CAP_RINGS = 3  # latitude rings per hemispherical cap
+_CONTACT_GLOW_M = 0.10  # object faces this close to a hand in contact are tinted (metres)
+_CONTACT_ON = 0.5  # a hand counts as in contact above this probability
 
 
 def _has_object(seq) -> bool:
     return seq.object_mesh is not None and seq.metadata.get("has_object", True) is not False
+
+
+def _render_mesh(mesh) -> tuple[np.ndarray, np.ndarray]:
+    """The object mesh to draw: at most MAX_RENDER_FACES faces, and coarse meshes subdivided.
+
+    A box has 12 triangles; split finer, a hand's contact glow marks a patch of a
+    side instead of a whole half side.
+    """
+    import trimesh
+
+    vertices, faces = np.asarray(mesh.vertices, np.float64), np.asarray(mesh.faces)
+    while len(faces) * 4 <= MAX_RENDER_FACES:
+        vertices, faces = trimesh.remesh.subdivide(vertices, faces)
+    return ros_layout.decimate_mesh(vertices, faces, MAX_RENDER_FACES)
+
+
+def _capsule_template(around: int = _CAPSULE_AROUND, cap_rings: int = _CAPSULE_CAP_RINGS):
+    """Unit-capsule rings and outward-wound triangles shared by every capsule.
+
+    Returns ``(end, sin_phi, cos_phi, cos_theta, sin_theta, faces)``: ring ``k``
+    sits at capsule end ``end[k]`` (0 = start, 1 = end) and latitude ``phi``;
+    vertex ``(k, j)`` is ``end + r (sin phi d + cos phi (cos theta u + sin theta v))``
+    and has flat index ``k * around + j``.
+    """
+    phis = np.concatenate([np.linspace(-np.pi / 2, 0.0, cap_rings + 1), np.linspace(0.0, np.pi / 2, cap_rings + 1)])
+    end = np.repeat([0, 1], cap_rings + 1)
+    theta = np.linspace(0.0, 2 * np.pi, around, endpoint=False)
+    rings = len(phis)
+    faces = []
+    for k in range(rings - 1):
+        for j in range(around):
+            a, b = k * around + j, k * around + (j + 1) % around
+            c, d = (k + 1) * around + (j + 1) % around, (k + 1) * around + j
+            if k < rings - 2:  # the last ring is the top pole: only one triangle per quad is real
+                faces.append((a, c, d))
+            if k > 0:  # the first ring is the bottom pole
+                faces.append((a, b, c))
+    return end, np.sin(phis), np.cos(phis), np.cos(theta), np.sin(theta), np.asarray(faces)
+
+
+_TEMPLATE = _capsule_template()
+
+
+def capsule_triangles(ends: np.ndarray, radii: np.ndarray) -> np.ndarray:
+    """(P * F, 3, 3) outward-wound triangles of P capsules given (P, 2, 3) ends and (P,) radii."""
+    end, sin_phi, cos_phi, cos_t, sin_t, faces = _TEMPLATE
+    axis = ends[:, 1] - ends[:, 0]
+    length = np.linalg.norm(axis, axis=1, keepdims=True)
+    d = np.where(length > 1e-9, axis / np.maximum(length, 1e-12), (0.0, 0.0, 1.0))
+    helper = np.where(np.abs(d[:, :1]) < 0.9, (1.0, 0.0, 0.0), (0.0, 1.0, 0.0))
+    u = np.cross(d, helper)
+    u /= np.linalg.norm(u, axis=1, keepdims=True)
+    v = np.cross(d, u)
+    radial = cos_t[:, None, None] * u[None] + sin_t[:, None, None] * v[None]  # (A, P, 3)
+    centre = ends[:, end]  # (P, K, 3)
+    offset = sin_phi[None, :, None, None] * d[:, None, None] + cos_phi[None, :, None, None] * radial.transpose(1, 0, 2)[:, None]
+    vertices = centre[:, :, None] + radii[:, None, None, None] * offset  # (P, K, A, 3)
+    flat = vertices.reshape(len(ends), -1, 3)
+    return flat[:, faces].reshape(-1, 3, 3)
+
+
+def _face_normals(tri: np.ndarray) -> np.ndarray:
+    normals = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    return normals / np.linalg.norm(normals, axis=1, keepdims=True).clip(1e-12)
+
+
+def _eye_direction(view) -> np.ndarray:
+    """Unit vector from the scene toward matplotlib's camera at (elevation, azimuth) in degrees."""
+    elev, azim = np.radians(view[0]), np.radians(view[1])
+    return np.array([np.cos(elev) * np.cos(azim), np.cos(elev) * np.sin(azim), np.sin(elev)])
 
 
 class _Scene:
@@ -51,12 +134,15 @@ class _Scene:
         width, height = size_px
         self.fig = Figure(figsize=(width * panels / _DPI, height / _DPI), dpi=_DPI)
         self.canvas = FigureCanvasAgg(self.fig)
-        self.pairs = np.asarray(ros_layout.BONES)
-        self.mesh = None
-        if _has_object(seq):
-            self.mesh = ros_layout.decimate_mesh(seq.object_mesh.vertices, seq.object_mesh.faces, MAX_RENDER_FACES)
+        self.eye = _eye_direction(view)
+        # Key light from above and slightly in front of the camera, so the lit side faces the viewer.
+        key = self.eye + np.array([0.0, 0.0, 1.5])
+        self.body_light = key / np.linalg.norm(key)
+        self.faces_per_part = len(_TEMPLATE[-1])
+        self.mesh = _render_mesh(seq.object_mesh) if _has_object(seq) else None
+        self.all_ends = ros_layout.capsule_ends_world(seq, np.arange(seq.num_frames))
         lo, hi = self._bounds()
-        self.axes, self.bones, self.dots, self.polys, self.labels = [], [], [], [], []
+        self.axes, self.polys, self.labels = [], [], []
         for p in range(panels):
             ax = self.fig.add_subplot(1, panels, p + 1, projection="3d")
             ax.view_init(elev=view[0], azim=view[1])
@@ -66,19 +152,14 @@ class _Scene:
             ax.set_zlim(lo[2], hi[2])
             ax.set_box_aspect(tuple(hi - lo), zoom=_ZOOM)
             ax.set_axis_off()
+            ax.computed_zorder = False  # the floor grid is always behind the body and the object
             ax.add_collection3d(Line3DCollection(self._grid(lo, hi), colors=(0.75, 0.75, 0.75, 1.0),
-                                                 linewidths=0.6))
-            bones = Line3DCollection(np.zeros((len(self.pairs), 2, 3)), linewidths=2.5)
-            ax.add_collection3d(bones)
-            dots = ax.scatter(np.zeros(24), np.zeros(24), np.zeros(24), s=14, depthshade=False)
-            poly = None
-            if self.mesh is not None:
-                poly = Poly3DCollection(np.zeros((len(self.mesh[1]), 3, 3)), linewidths=0.0)
-                ax.add_collection3d(poly)
+                                                 linewidths=0.6, zorder=0))
+            # Body and object in ONE collection, so their faces are depth-sorted against each other.
+            poly = Poly3DCollection(np.zeros((1, 3, 3)), linewidths=0.0, zorder=1)
+            ax.add_collection3d(poly)
             label = ax.text2D(0.02, 0.02, "", transform=ax.transAxes, fontsize=8)
             self.axes.append(ax)
-            self.bones.append(bones)
-            self.dots.append(dots)
             self.polys.append(poly)
             self.labels.append(label)
         self.fig.subplots_adjust(left=0.0, right=1.0, bottom=0.0, top=0.88, wspace=0.0)
@@ -86,7 +167,8 @@ class _Scene:
         self.title = self.fig.suptitle(title, fontsize=9, y=0.98)
 
     def _bounds(self) -> tuple[np.ndarray, np.ndarray]:
-        points = [np.asarray(self.seq.joints, np.float64).reshape(-1, 3)]
+        radius = float(ros_layout.capsule_geometry(self.seq, 0).radii.max())
+        points = [self.all_ends.reshape(-1, 3) - radius, self.all_ends.reshape(-1, 3) + radius]
         if self.mesh is not None:
             corners = np.array(np.meshgrid(*np.stack([self.mesh[0].min(0), self.mesh[0].max(0)]).T)).reshape(3, -1).T
             points.append(self.seq.object_points_world(corners).reshape(-1, 3))
@@ -103,28 +185,40 @@ class _Scene:
         lines += [[(xs[0], y, 0.0), (xs[-1], y, 0.0)] for y in ys]
         return np.asarray(lines)
 
-    def draw(self, frame: int, panel: int = 0) -> None:
+    def _body(self, frame: int) -> tuple[np.ndarray, np.ndarray]:
+        geom = ros_layout.capsule_geometry(self.seq, frame)
+        tri = capsule_triangles(self.all_ends[frame], geom.radii)
+        normals = _face_normals(tri)
+        front = normals @ self.eye > 0.0  # closed convex capsules: back faces are hidden anyway
+        shade = _AMBIENT + (1.0 - _AMBIENT) * np.clip(normals @ self.body_light, 0.0, 1.0)
+        base = np.repeat(geom.colors[:, :3], self.faces_per_part, axis=0)
+        colors = np.concatenate([shade[:, None] * base, np.ones((len(tri), 1))], axis=1)
+        return tri[front], colors[front]
+
+    def _object(self, frame: int) -> tuple[np.ndarray, np.ndarray]:
         seq = self.seq
-        joints = np.asarray(seq.joints[frame], np.float64)
-        colors = ros_layout.joint_colors(seq.contacts[frame])
-        bone_colors = np.tile(np.asarray(ros_layout.BONE_RGBA), (len(self.pairs), 1))
-        tinted = (colors[self.pairs[:, 1]] != np.asarray(ros_layout.JOINT_RGBA)).any(axis=1)
-        bone_colors[tinted] = colors[self.pairs[tinted, 1]]
-        self.bones[panel].set_segments(joints[self.pairs])
-        self.bones[panel].set_color(bone_colors)
-        self.dots[panel]._offsets3d = (joints[:, 0], joints[:, 1], joints[:, 2])
-        self.dots[panel].set_color(colors)
-        if self.polys[panel] is not None:
-            vertices, faces = self.mesh
-            world = vertices @ np.asarray(seq.object_rot[frame], np.float64).T + seq.object_pos[frame]
-            tri = world[faces]
-            normals = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
-            normals /= np.linalg.norm(normals, axis=1, keepdims=True).clip(1e-12)
-            shade = 0.45 + 0.55 * np.abs(normals @ _LIGHT)  # two-sided: winding may be inconsistent
-            base = np.asarray(ros_layout.OBJECT_RGBA[:3])
-            self.polys[panel].set_verts(tri)
-            self.polys[panel].set_facecolor(np.concatenate([shade[:, None] * base, np.ones((len(tri), 1))], 1))
-        self.labels[panel].set_text(f"t = {frame / seq.fps:5.2f} s  (frame {frame})")
+        vertices, faces = self.mesh
+        world = vertices @ np.asarray(seq.object_rot[frame], np.float64).T + seq.object_pos[frame]
+        tri = world[faces]
+        normals = _face_normals(tri)
+        shade = _AMBIENT + (1.0 - _AMBIENT) * np.abs(normals @ _LIGHT)  # two-sided: winding may be inconsistent
+        rgb = np.tile(np.asarray(ros_layout.OBJECT_RGBA[:3]), (len(tri), 1))
+        centroids = tri.mean(axis=1)
+        for channel, hand in enumerate(ros_layout.CONTACT_JOINTS[:2]):
+            prob = float(seq.contacts[frame, channel])
+            if prob > _CONTACT_ON:
+                near = np.linalg.norm(centroids - seq.joints[frame, hand[1]], axis=1) < _CONTACT_GLOW_M
+                rgb[near] = (1.0 - prob) * rgb[near] + prob * np.asarray(ros_layout.CONTACT_RGBA[:3])
+        return tri, np.concatenate([shade[:, None] * rgb, np.ones((len(tri), 1))], axis=1)
+
+    def draw(self, frame: int, panel: int = 0) -> None:
+        tri, colors = self._body(frame)
+        if self.mesh is not None:
+            obj_tri, obj_colors = self._object(frame)
+            tri, colors = np.concatenate([tri, obj_tri]), np.concatenate([colors, obj_colors])
+        self.polys[panel].set_verts(tri)
+        self.polys[panel].set_facecolor(colors)
+        self.labels[panel].set_text(f"t = {frame / self.seq.fps:5.2f} s  (frame {frame})")
 
     def image(self) -> np.ndarray:
         self.canvas.draw()
@@ -208,4 +302,4 @@ def render_keyframes_png(seq, path: str | os.PathLike, frames=None, *, size_px=(
     return path
 
 
-__all__ = ["render_gif", "render_keyframes_png", "MAX_RENDER_FACES"]
+__all__ = ["render_gif", "render_keyframes_png", "capsule_triangles", "MAX_RENDER_FACES"]

@@ -35,8 +35,10 @@ Marker geometry
 ---------------
 :func:`skeleton_marker_geometry` (bones as a LINE_LIST, joints as a
 SPHERE_LIST, hand and foot colours blended toward :data:`CONTACT_COLOR` by the
-contact probability) and :func:`object_marker_triangles` (a TRIANGLE_LIST in the
-object's own frame; the marker pose is the object pose) return numpy arrays;
+contact probability), :func:`object_marker_triangles` (a TRIANGLE_LIST in the
+object's own frame; the marker pose is the object pose) and
+:func:`capsule_geometry` (the capsule body of :mod:`genhoi_core.body`, posed by
+forward kinematics, the body MuJoCo simulates) return numpy arrays;
 :func:`marker_array_dict` wraps them into a ``visualization_msgs/MarkerArray``
 shaped dict.
 """
@@ -392,10 +394,109 @@ def object_marker_triangles(mesh, max_faces: int = DEFAULT_MARKER_MAX_FACES) -> 
 
 # ---------------------------------------------------------------- message dicts
 
+# ---------------------------------------------------------------- capsule body (what MuJoCo simulates)
+
+# Body parts tinted by each contact channel (left hand, right hand, left foot, right foot).
+CONTACT_PARTS = ("left_hand", "right_hand", "left_foot", "right_foot")
+_PART_RADII = body.capsule_radii()
+_PART_DRIVERS = body.part_drivers()
+_PART_CONTACT = np.array([CONTACT_PARTS.index(p.name) if p.name in CONTACT_PARTS else -1 for p in body.BODY_PARTS])
+
+
+class CapsuleGeometry(NamedTuple):
+    """The posed capsule body of one frame (metres, RGBA in [0, 1])."""
+
+    ends: np.ndarray  # (P, 2, 3) world capsule end points, P = len(body.BODY_PARTS)
+    radii: np.ndarray  # (P,)
+    colors: np.ndarray  # (P, 4): BODY_RGBA / HAND_RGBA, contact parts blended toward CONTACT_RGBA
+
+
+def capsule_ends_world(seq, frames) -> np.ndarray:
+    """(n, P, 2, 3) world capsule end points at ``frames``: forward kinematics of the 6D rotations.
+
+    Each capsule is rigid with its driver joint, as in the MuJoCo humanoid:
+    ``end = J[driver] + R_global[driver] @ (rest_end - rest_joint[driver])``.
+    """
+    frames = np.atleast_1d(np.asarray(frames, dtype=np.int64))
+    offsets = np.asarray(seq.rest_offsets, np.float64)
+    local_rot = rotations.rot6d_to_matrix(np.asarray(seq.local_rot6d[frames], np.float64))
+    joints, global_rot = skeleton.forward_kinematics(np.asarray(seq.root_pos[frames], np.float64), local_rot, offsets)
+    local_ends = body.capsule_endpoints_rest(offsets) - skeleton.rest_joints(offsets)[_PART_DRIVERS][:, None]
+    rot = global_rot[:, _PART_DRIVERS]  # (n, P, 3, 3)
+    return joints[:, _PART_DRIVERS, None] + np.einsum("npij,pkj->npki", rot, local_ends)
+
+
+def capsule_colors(contacts) -> np.ndarray:
+    """(P, 4) part colours for one frame's (4,) contact probabilities."""
+    colors = np.tile(np.asarray(BODY_RGBA), (len(body.BODY_PARTS), 1))
+    colors[[body.part_index(name) for name in body.HAND_PARTS]] = HAND_RGBA
+    prob = np.clip(np.asarray(contacts, np.float64), 0.0, 1.0)
+    has = _PART_CONTACT >= 0
+    weight = prob[_PART_CONTACT[has]][:, None]
+    colors[has] = (1.0 - weight) * colors[has] + weight * np.asarray(CONTACT_RGBA)
+    return colors
+
+
+def capsule_geometry(seq, frame: int) -> CapsuleGeometry:
+    """The capsule body at ``frame``, contact parts tinted by the contact probability."""
+    if not -seq.num_frames <= frame < seq.num_frames:
+        raise SequenceError(f"frame {frame} out of range for a {seq.num_frames}-frame sequence")
+    frame = frame % seq.num_frames
+    return CapsuleGeometry(capsule_ends_world(seq, [frame])[0], _PART_RADII.copy(), capsule_colors(seq.contacts[frame]))
+
+
+def _quat_z_to(directions: np.ndarray) -> np.ndarray:
+    """(n, 4) x,y,z,w quaternions turning +z onto each unit row of ``directions`` (shortest arc)."""
+    z = np.array([0.0, 0.0, 1.0])
+    axis = np.cross(z, directions)
+    w = 1.0 + directions @ z
+    quat = np.concatenate([axis, w[:, None]], axis=1)
+    opposite = w < 1e-9  # pointing straight down: half a turn about x
+    quat[opposite] = (1.0, 0.0, 0.0, 0.0)
+    return quat / np.linalg.norm(quat, axis=1, keepdims=True)
+
+
+class CapsuleMarker(NamedTuple):
+    """One CYLINDER or SPHERE marker of the capsule body (namespace :data:`BODY_MARKER_NS`)."""
+
+    marker_id: int
+    kind: int  # MARKER_CYLINDER or MARKER_SPHERE
+    position: np.ndarray  # (3,) metres
+    quat_xyzw: np.ndarray  # (4,)
+    scale: tuple[float, float, float]  # diameters (and cylinder length), metres
+    rgba: tuple[float, float, float, float]
+
+
+def capsule_markers(seq, frame: int) -> list[CapsuleMarker]:
+    """Per capsule a CYLINDER (its shaft) and two SPHEREs (its caps), ids 3p, 3p+1, 3p+2.
+
+    RViz has no capsule primitive; these three shapes draw exactly the capsule
+    that MuJoCo simulates, shaded by RViz's own lighting.
+    """
+    geom = capsule_geometry(seq, frame)
+    a, b = geom.ends[:, 0], geom.ends[:, 1]
+    axis = b - a
+    length = np.linalg.norm(axis, axis=1)
+    direction = np.where(length[:, None] > _MIN_CYLINDER_M, axis / np.maximum(length, 1e-12)[:, None], (0, 0, 1))
+    quats = _quat_z_to(direction)
+    identity = np.array([0.0, 0.0, 0.0, 1.0])
+    out = []
+    for p, radius in enumerate(geom.radii):
+        rgba = tuple(float(c) for c in geom.colors[p])
+        d = 2.0 * float(radius)
+        out.append(CapsuleMarker(3 * p, MARKER_CYLINDER, (a[p] + b[p]) / 2, quats[p], (d, d, float(length[p])), rgba))
+        out.append(CapsuleMarker(3 * p + 1, MARKER_SPHERE, a[p], identity, (d, d, d), rgba))
+        out.append(CapsuleMarker(3 * p + 2, MARKER_SPHERE, b[p], identity, (d, d, d), rgba))
+    return out
+
+
+MARKER_SPHERE = 2
+MARKER_CYLINDER = 3
 MARKER_LINE_LIST = 5
 MARKER_SPHERE_LIST = 7
 MARKER_TRIANGLE_LIST = 11
 MARKER_ADD = 0
+BODY_MARKER_NS = "genhoi/body"
 _NS_PER_S = 1_000_000_000
 
 
@@ -464,7 +565,9 @@ def marker_array_dict(seq, frame: int, time_ns: int, frame_id: str = "world", *,
     SPHERE_LIST, and, when ``object_triangles`` (from
     :func:`object_marker_triangles`) is given, ``genhoi/object``/2 TRIANGLE_LIST
     posed at the object pose. Pass the triangles in once per sequence: they are
-    the same every frame.
+    the same every frame. The capsule body follows in namespace
+    :data:`BODY_MARKER_NS` (:func:`capsule_markers`: a CYLINDER and two SPHEREs per
+    body part, ids ``3p .. 3p+2``).
     """
     geom = skeleton_marker_geometry(seq, frame)
     markers = [
@@ -478,6 +581,8 @@ def marker_array_dict(seq, frame: int, time_ns: int, frame_id: str = "world", *,
         markers.append(_marker("genhoi/object", 2, MARKER_TRIANGLE_LIST, time_ns, frame_id,
                                pose=pose_dict(seq.object_pos[frame], quat), color=OBJECT_RGBA,
                                points=object_triangles))
+    markers += [_marker(BODY_MARKER_NS, c.marker_id, c.kind, time_ns, frame_id, pose=pose_dict(c.position, c.quat_xyzw),
+                        scale=c.scale, color=c.rgba) for c in capsule_markers(seq, frame)]
     return {"markers": markers}
 
 
