@@ -34,6 +34,7 @@ _STAGE_SUFFIX = ".partial"  # staging folders: ".<folder>.<random>.partial"
 _NEW_FILE_MODE = 0o666  # before the umask, as open() / touch make files
 _NEW_DIR_MODE = 0o777  # before the umask, as mkdir makes folders
 _CREATE_FLAGS = os.O_WRONLY | os.O_CREAT | os.O_EXCL | os.O_NOFOLLOW | os.O_CLOEXEC
+_RENAME_NOREPLACE = 1  # linux/fs.h: rename, failing with EEXIST when the target exists
 _RENAME_EXCHANGE = 2  # linux/fs.h: swap two paths atomically
 _AT_FDCWD = -100  # linux/fcntl.h: paths relative to the working directory
 _MAX_NAME_TRIES = 100  # fresh random names tried before giving up (collisions are ~never)
@@ -83,11 +84,12 @@ def _create_temp(path: Path) -> tuple[int, Path]:
 
 
 @contextlib.contextmanager
-def atomic_open(path: str | os.PathLike) -> Iterator:
+def atomic_open(path: str | os.PathLike, *, overwrite: bool = True) -> Iterator:
     """A binary file object whose contents replace ``path`` when the block ends without error.
 
     On an exception (or a signal turned into one) the temporary file is removed
-    and ``path`` keeps its previous contents.
+    and ``path`` keeps its previous contents. With ``overwrite=False`` an existing
+    ``path`` (even one created while writing) is never replaced: OutputError.
     """
     path = _check_target(Path(path))
     fd, tmp = _create_temp(path)
@@ -96,7 +98,10 @@ def atomic_open(path: str | os.PathLike) -> Iterator:
             yield stream
             stream.flush()
             os.fsync(stream.fileno())
-        os.replace(tmp, path)
+        if overwrite:
+            os.replace(tmp, path)
+        else:
+            _rename_noreplace(tmp, path)
     except BaseException as err:
         with contextlib.suppress(FileNotFoundError):
             os.unlink(tmp)
@@ -118,23 +123,35 @@ def atomic_write_text(path: str | os.PathLike, text: str) -> Path:
     return atomic_write_bytes(path, text.encode("utf-8"))
 
 
-def unique_path(path: str | os.PathLike) -> Path:
-    """``path`` if nothing exists there, else the first free ``stem_NNN.suffix`` beside it.
+def _rename_noreplace(src: Path, dst: Path) -> None:
+    if _RENAMEAT2 is not None:
+        if _RENAMEAT2(_AT_FDCWD, os.fsencode(src), _AT_FDCWD, os.fsencode(dst), _RENAME_NOREPLACE) == 0:
+            return
+        code = ctypes.get_errno()
+        if code == errno.EEXIST:
+            raise OutputError(f"{dst} already exists; not overwriting it")
+        if code not in (errno.ENOSYS, errno.EINVAL, errno.ENOTSUP):
+            raise OutputError(f"cannot write {dst}: {os.strerror(code)}")
+    try:
+        os.link(src, dst)  # fails when dst exists, never replaces it
+    except FileExistsError:
+        raise OutputError(f"{dst} already exists; not overwriting it") from None
+    os.unlink(src)
 
-    The name is reserved by creating an empty file with ``O_EXCL`` (a concurrent
-    writer, or a restarted recorder, can never get the same name); write the
-    contents with :func:`atomic_open`, which replaces the empty placeholder.
+
+def free_path(path: str | os.PathLike, *, always_number: bool = False) -> Path:
+    """``path`` if no file or link is there, else the first free ``stem_NNN.suffix`` beside it.
+
+    With ``always_number`` the names start at ``stem_001.suffix`` (recordings).
+    Write it with ``atomic_open(..., overwrite=False)``: a name taken meanwhile
+    is then refused, never overwritten.
     """
     path = Path(path)
-    candidates = [path] + [path.with_name(f"{path.stem}_{n:03d}{path.suffix}") for n in range(1, _MAX_NUMBERED + 1)]
+    candidates = [] if always_number else [path]
+    candidates += [path.with_name(f"{path.stem}_{n:03d}{path.suffix}") for n in range(1, _MAX_NUMBERED + 1)]
     for candidate in candidates:
-        try:
-            os.close(os.open(candidate, _CREATE_FLAGS, _NEW_FILE_MODE))
+        if not os.path.lexists(candidate):
             return candidate
-        except FileExistsError:
-            continue
-        except OSError as err:
-            raise OutputError(f"cannot create {candidate}: {err.strerror or err}") from None
     raise OutputError(f"no free name left for {path} (tried up to suffix {_MAX_NUMBERED})")
 
 
@@ -204,6 +221,8 @@ def check_output_dir(out: str | os.PathLike, *, overwrite: bool,
     if path.exists():
         if not path.is_dir():
             raise OutputError(f"output directory {path} exists and is not a directory")
+        if not os.access(path, os.W_OK | os.X_OK):
+            raise OutputError(f"cannot write to output directory {path}: permission denied")
         if any(path.iterdir()):
             if not overwrite:
                 raise OutputError(f"output directory {path} is not empty; pass --overwrite to replace "

@@ -15,7 +15,8 @@ parameter's reason, as with ``--ros-args --params-file``.
 ``--record out.mcap`` writes every generated trajectory as an MCAP file of
 standard messages (:func:`genhoi_core.export.mcap_writer.write_mcap`: JointState,
 PoseStamped, MarkerArray, String under ``/genhoi``), numbered in order:
-``out_001.mcap``, ``out_002.mcap``... Files are written on a background thread;
+``out_001.mcap``, ``out_002.mcap``..., skipping names that exist (a restarted session never
+overwrites a recording). Files are written on a background thread;
 shutdown waits for them.
 """
 
@@ -98,20 +99,21 @@ class Recorder:
         if path.suffix != ".mcap":
             path = path.with_name(path.name + ".mcap")
         path.parent.mkdir(parents=True, exist_ok=True)
-        self._base, self._logger, self._count = path, logger, 0
+        self._base, self._logger = path, logger
         self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="genhoi-record")
 
     def __call__(self, seq, msg) -> None:
-        self._count += 1
-        target = self._base.with_name(f"{self._base.stem}_{self._count:03d}.mcap")
         stamp_ns = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
-        self._pool.submit(self._write, seq, target, msg.header.frame_id, stamp_ns)
+        self._pool.submit(self._write, seq, msg.header.frame_id, stamp_ns)
 
-    def _write(self, seq, target: Path, frame_id: str, stamp_ns: int) -> None:
+    def _write(self, seq, frame_id: str, stamp_ns: int) -> None:
         from genhoi_core.export.mcap_writer import write_mcap
+        from genhoi_core.fileio import free_path
 
+        target = self._base
         try:
-            write_mcap(seq, target, frame_id=frame_id, start_time_ns=stamp_ns)
+            target = free_path(self._base, always_number=True)  # a restarted session never overwrites a file
+            write_mcap(seq, target, frame_id=frame_id, start_time_ns=stamp_ns, overwrite=False)
             self._logger.info(f"recorded {seq.num_frames} frames to {target}")
         except Exception as err:  # noqa: BLE001 - a failed recording must not stop the session
             self._logger.error(f"recording to {target} failed: {err}")

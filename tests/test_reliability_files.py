@@ -59,14 +59,26 @@ def test_atomic_write_refuses_a_directory_and_a_missing_folder(tmp_path):
         fileio.atomic_write_text(tmp_path / "nope" / "x.txt", "x")
 
 
-def test_unique_path_never_reuses_a_name_even_a_dangling_link(tmp_path):
-    (tmp_path / "session.mcap").write_text("first")
-    (tmp_path / "session_001.mcap").symlink_to(tmp_path / "does_not_exist")
-    chosen = fileio.unique_path(tmp_path / "session.mcap")
-    assert chosen.name == "session_002.mcap" and chosen.stat().st_size == 0
-    assert fileio.unique_path(tmp_path / "session.mcap").name == "session_003.mcap"
-    assert (tmp_path / "session.mcap").read_text() == "first"
-    assert not (tmp_path / "does_not_exist").exists()
+def test_free_path_skips_taken_names_even_a_dangling_link(tmp_path):
+    (tmp_path / "session_001.mcap").write_text("first")
+    (tmp_path / "session_002.mcap").symlink_to(tmp_path / "does_not_exist")
+    chosen = fileio.free_path(tmp_path / "session.mcap", always_number=True)
+    assert chosen.name == "session_003.mcap"
+    assert fileio.free_path(tmp_path / "session.mcap").name == "session.mcap"
+
+
+def test_no_overwrite_write_refuses_a_name_taken_while_writing(tmp_path):
+    path = tmp_path / "session_001.mcap"
+    with pytest.raises(OutputError, match="already exists; not overwriting"):
+        with fileio.atomic_open(path, overwrite=False) as stream:
+            stream.write(b"new")
+            path.write_text("someone else")
+    assert path.read_text() == "someone else"
+    assert [p.name for p in tmp_path.iterdir()] == ["session_001.mcap"]
+    fileio.atomic_write_bytes(tmp_path / "fresh.bin", b"1")
+    with fileio.atomic_open(tmp_path / "other.bin", overwrite=False) as stream:
+        stream.write(b"2")
+    assert (tmp_path / "other.bin").read_bytes() == b"2"
 
 
 def test_save_npz_through_a_planted_link_does_not_touch_the_target(tmp_path):

@@ -2,12 +2,18 @@
 
 from __future__ import annotations
 
+import argparse
 import json
+import secrets
 import sys
 import time
 from pathlib import Path
 
 from genhoi_core.errors import FileFormatError
+from genhoi_core.fileio import atomic_write_text, check_output_dir, sigterm_raises, staged_output_dir
+
+_OUTPUT_NAMES = frozenset({"sequence.npz", "session.mcap", "animation.gif", "summary.json"})  # what one run writes
+_MAX_SEED = 2**63 - 1  # seeds are non-negative int64 (torch.Generator.manual_seed, numpy)
 
 
 def add_parser(subparsers) -> None:
@@ -20,8 +26,11 @@ def add_parser(subparsers) -> None:
     parser.add_argument("text", help='the command, e.g. "lift the box and put it down"')
     parser.add_argument("--object", required=True, metavar="MESH",
                         help="object mesh file (obj/stl/ply/glb/off) in metres")
-    parser.add_argument("--out", required=True, metavar="DIR", help="output directory (created if missing)")
-    parser.add_argument("--seed", type=int, default=0, help="random seed; equal inputs and seed give equal output")
+    parser.add_argument("--out", required=True, metavar="DIR",
+                        help="output directory (created if missing; its files appear together at the end)")
+    parser.add_argument("--overwrite", action="store_true",
+                        help="replace the previous run in a non-empty --out (only folders holding genhoi outputs)")
+    parser.add_argument("--seed", type=_seed, default=0, help="random seed; equal inputs and seed give equal output")
     parser.add_argument("--frames", type=int, default=120, help="frames at 30 fps (default 120 = 4 s)")
     parser.add_argument("--sampler", choices=("ddim", "ddpm"), default="ddim",
                         help="ddim (default, --steps steps) or ddpm (1000 steps, as CHOIS samples)")
@@ -71,14 +80,25 @@ def _load_motion(path: str):
         return load_amass(path)
 
 
-def _prepare_out(out: Path) -> None:
+def _seed(text: str) -> int:
     try:
-        out.mkdir(parents=True, exist_ok=True)
-        probe = out / ".genhoi_write_test"
-        probe.write_text("")
-        probe.unlink()
-    except OSError as err:
-        raise FileFormatError(f"cannot write to output directory {out}: {err.strerror or err}") from None
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be an integer, got {text!r}") from None
+    if not 0 <= value <= _MAX_SEED:
+        raise argparse.ArgumentTypeError(f"must be in [0, 2^63 - 1], got {text}")
+    return value
+
+
+def _holds_only_outputs(folder: Path) -> bool:
+    """True when every entry of ``folder`` is a file a previous run wrote (so --overwrite may replace it)."""
+    return all(entry.name in _OUTPUT_NAMES and entry.is_file() and not entry.is_symlink()
+               for entry in folder.iterdir())
+
+
+def _prepare_out(out: str, *, overwrite: bool) -> Path:
+    """The validated absolute --out (refused: empty, a link, a foreign or non-empty folder without --overwrite)."""
+    return check_output_dir(out, overwrite=overwrite, is_replaceable=_holds_only_outputs)
 
 
 def run(args) -> int:
@@ -89,40 +109,47 @@ def run(args) -> int:
     from genhoi_core.models.guidance import GuidanceConfig
     from genhoi_core.pipeline import GenHOIPipeline, SamplerOptions
 
-    out = Path(args.out)
-    _prepare_out(out)
+    out = _prepare_out(args.out, overwrite=args.overwrite)
     mesh = ObjectMesh.load(args.object)
     sampler = SamplerOptions(name=args.sampler, steps=args.steps,
                              guidance=GuidanceConfig(enabled=not args.no_guidance))
     motion = _load_motion(args.motion) if args.motion else None
-    started = time.perf_counter()
-    pipeline = GenHOIPipeline.from_pretrained(args.weights, device=args.device)
-    load_s = time.perf_counter() - started
-    progress = _StageProgress(tqdm)
-    result = pipeline.generate(args.text, mesh, motion=motion, motion_source=args.motion_source,
-                               num_frames=args.frames, seed=args.seed, sampler=sampler, callback=progress)
-    progress.close()
-    seq = result.sequence
-    seq.object_mesh_uri = str(Path(args.object).resolve())
-    paths = {"sequence": str(seq.save_npz(out / "sequence.npz"))}
-    from genhoi_core.export.mcap_writer import write_mcap
+    # everything is written into a private staging folder that replaces --out in one step at the end
+    with sigterm_raises(), staged_output_dir(out) as stage:
+        started = time.perf_counter()
+        pipeline = GenHOIPipeline.from_pretrained(args.weights, device=args.device)
+        load_s = time.perf_counter() - started
+        progress = _StageProgress(tqdm)
+        result = pipeline.generate(args.text, mesh, motion=motion, motion_source=args.motion_source,
+                                   num_frames=args.frames, seed=args.seed, sampler=sampler, callback=progress)
+        progress.close()
+        seq = result.sequence
+        seq.object_mesh_uri = str(Path(args.object).resolve())
+        run_id = secrets.token_hex(8)  # also in sequence.npz: ties each file to its summary.json
+        seq.metadata["run_id"] = run_id
+        seq.save_npz(stage / "sequence.npz")
+        paths = {"sequence": str(out / "sequence.npz")}
+        from genhoi_core.export.mcap_writer import write_mcap
 
-    paths["mcap"] = str(write_mcap(seq, out / "session.mcap"))
-    if not args.no_video:
-        from genhoi_core.export.render import render_gif
+        write_mcap(seq, stage / "session.mcap")
+        paths["mcap"] = str(out / "session.mcap")
+        if not args.no_video:
+            from genhoi_core.export.render import render_gif
 
-        paths["animation"] = str(render_gif(seq, out / "animation.gif"))
-    summary = {"text": seq.text, "object": args.object, "frames": seq.num_frames, "fps": seq.fps,
-               "seed": args.seed, "sampler": args.sampler, "steps": args.steps if args.sampler == "ddim" else 1000,
-               "guidance": not args.no_guidance, "motion_source": result.motion_source,
-               "keyframes": result.keyframes, "weights_load_s": round(load_s, 3),
-               "timings_s": {k: round(v, 3) for k, v in result.timings_s.items()},
-               "geometric_metrics": evaluate_sequence(seq), "files": paths}
-    if not args.no_sim:
-        from genhoi_core.simulation import check_plausibility
+            render_gif(seq, stage / "animation.gif")
+            paths["animation"] = str(out / "animation.gif")
+        summary = {"run_id": run_id, "text": seq.text, "object": args.object, "frames": seq.num_frames,
+                   "fps": seq.fps, "seed": args.seed, "sampler": args.sampler,
+                   "steps": args.steps if args.sampler == "ddim" else 1000,
+                   "guidance": not args.no_guidance, "motion_source": result.motion_source,
+                   "keyframes": result.keyframes, "weights_load_s": round(load_s, 3),
+                   "timings_s": {k: round(v, 3) for k, v in result.timings_s.items()},
+                   "geometric_metrics": evaluate_sequence(seq), "files": paths}
+        if not args.no_sim:
+            from genhoi_core.simulation import check_plausibility
 
-        summary["plausibility"] = check_plausibility(seq).to_dict()
-    (out / "summary.json").write_text(json.dumps(summary, indent=2, default=float))
+            summary["plausibility"] = check_plausibility(seq).to_dict()
+        atomic_write_text(stage / "summary.json", json.dumps(summary, indent=2, default=float))
     _print_summary(summary)
     return 0
 

@@ -34,7 +34,6 @@ from __future__ import annotations
 import json
 import os
 import re
-import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -42,6 +41,7 @@ import numpy as np
 from genhoi_core import rotations, skeleton
 from genhoi_core.errors import FileFormatError, GenHOIError
 from genhoi_core.export import ros_layout
+from genhoi_core.fileio import atomic_open
 
 # ---------------------------------------------------------------- .msg definitions
 # ROS 2 Jazzy definitions with comments and blank lines removed (the fields,
@@ -150,7 +150,7 @@ def topic_names(topic_prefix: str = "/genhoi") -> dict[str, str]:
 
 def write_mcap(seq, path: str | os.PathLike, *, frame_id: str = "world", topic_prefix: str = "/genhoi",
                start_time_ns: int = 0, max_object_faces: int = ros_layout.DEFAULT_MARKER_MAX_FACES,
-               compression: str = "zstd") -> Path:
+               compression: str = "zstd", overwrite: bool = True) -> Path:
     """Write ``seq`` to ``path`` (an ``.mcap`` file); returns the path.
 
     Args:
@@ -162,9 +162,10 @@ def write_mcap(seq, path: str | os.PathLike, *, frame_id: str = "world", topic_p
         max_object_faces: the object TRIANGLE_LIST is decimated to this many faces
             (it is re-sent every frame; 2000 faces is ~150 kB per frame).
         compression: ``"zstd"``, ``"lz4"`` or ``"none"`` chunk compression.
+        overwrite: False refuses (OutputError) to replace an existing ``path``.
 
-    The file is written to a temporary name in the same folder and renamed, so a
-    failure never leaves a truncated bag at ``path``.
+    The file is written to a temporary name in the same folder (no symlink is
+    followed) and renamed, so a failure never leaves a truncated bag at ``path``.
     """
     from mcap.writer import CompressionType
     from mcap_ros2.writer import Writer
@@ -189,49 +190,35 @@ def write_mcap(seq, path: str | os.PathLike, *, frame_id: str = "world", topic_p
     positions = ros_layout.joint_state_positions(seq)
     quats = rotations.matrix_to_quat_xyzw(np.asarray(seq.object_rot, np.float64))
 
-    folder = path.parent if str(path.parent) else Path(".")
-    try:
-        handle, tmp_name = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=folder)
-    except OSError as err:
-        raise FileFormatError(f"cannot write {path}: {err.strerror or err}") from None
-    try:
-        with os.fdopen(handle, "wb") as stream:
-            writer = Writer(stream, compression=compression_type)
-            schemas = {t: writer.register_msgdef(t, concatenated_definition(t))
-                       for t in (JOINT_STATE_TYPE, POSE_STAMPED_TYPE, MARKER_ARRAY_TYPE, STRING_TYPE)}
-            writer.add_metadata("genhoi", {
-                "text": seq.text, "fps": repr(float(seq.fps)), "num_frames": str(seq.num_frames),
-                "frame_id": frame_id, "start_time_ns": str(int(start_time_ns)),
-                "joint_state_names": json.dumps(ros_layout.joint_state_names()),
-                "skeleton_joint_names": json.dumps(list(skeleton.JOINT_NAMES)),
-                "contact_names": json.dumps(list(skeleton.CONTACT_NAMES)),
-                "has_object": json.dumps(has_object),
-                "object_name": str(getattr(seq.object_mesh, "name", "") or ""),
-                "euler_convention": "intrinsic XYZ: R = Rx(rx) Ry(ry) Rz(rz)",
-            })
-            t0 = int(start_time_ns)
-            writer.write_message(topics["text"], schemas[STRING_TYPE], ros_layout.string_dict(seq.text),
-                                 log_time=t0, publish_time=t0)
-            for i in range(seq.num_frames):
-                t = ros_layout.frame_time_ns(i, seq.fps, t0)
-                writer.write_message(topics["joint_states"], schemas[JOINT_STATE_TYPE],
-                                     ros_layout.joint_state_dict(positions[i], t), log_time=t, publish_time=t,
-                                     sequence=i)
-                if has_object:
-                    pose = {"header": ros_layout.header_dict(t, frame_id),
-                            "pose": ros_layout.pose_dict(seq.object_pos[i], quats[i])}
-                    writer.write_message(topics["object_pose"], schemas[POSE_STAMPED_TYPE], pose,
-                                         log_time=t, publish_time=t, sequence=i)
-                markers = ros_layout.marker_array_dict(seq, i, t, frame_id, object_triangles=triangles)
-                writer.write_message(topics["markers"], schemas[MARKER_ARRAY_TYPE], markers,
+    with atomic_open(path, overwrite=overwrite) as stream:  # temp file beside path, no links followed, modes follow the umask
+        writer = Writer(stream, compression=compression_type)
+        schemas = {t: writer.register_msgdef(t, concatenated_definition(t))
+                   for t in (JOINT_STATE_TYPE, POSE_STAMPED_TYPE, MARKER_ARRAY_TYPE, STRING_TYPE)}
+        writer.add_metadata("genhoi", {
+            "text": seq.text, "fps": repr(float(seq.fps)), "num_frames": str(seq.num_frames),
+            "frame_id": frame_id, "start_time_ns": str(int(start_time_ns)),
+            "joint_state_names": json.dumps(ros_layout.joint_state_names()),
+            "skeleton_joint_names": json.dumps(list(skeleton.JOINT_NAMES)),
+            "contact_names": json.dumps(list(skeleton.CONTACT_NAMES)),
+            "has_object": json.dumps(has_object),
+            "object_name": str(getattr(seq.object_mesh, "name", "") or ""),
+            "euler_convention": "intrinsic XYZ: R = Rx(rx) Ry(ry) Rz(rz)",
+        })
+        t0 = int(start_time_ns)
+        writer.write_message(topics["text"], schemas[STRING_TYPE], ros_layout.string_dict(seq.text),
+                             log_time=t0, publish_time=t0)
+        for i in range(seq.num_frames):
+            t = ros_layout.frame_time_ns(i, seq.fps, t0)
+            writer.write_message(topics["joint_states"], schemas[JOINT_STATE_TYPE],
+                                 ros_layout.joint_state_dict(positions[i], t), log_time=t, publish_time=t,
+                                 sequence=i)
+            if has_object:
+                pose = {"header": ros_layout.header_dict(t, frame_id),
+                        "pose": ros_layout.pose_dict(seq.object_pos[i], quats[i])}
+                writer.write_message(topics["object_pose"], schemas[POSE_STAMPED_TYPE], pose,
                                      log_time=t, publish_time=t, sequence=i)
-            writer.finish()
-        os.chmod(tmp_name, 0o644)  # mkstemp makes 0600; a bag is meant to be shared
-        os.replace(tmp_name, path)
-    except BaseException:
-        try:
-            os.unlink(tmp_name)
-        except OSError:
-            pass
-        raise
+            markers = ros_layout.marker_array_dict(seq, i, t, frame_id, object_triangles=triangles)
+            writer.write_message(topics["markers"], schemas[MARKER_ARRAY_TYPE], markers,
+                                 log_time=t, publish_time=t, sequence=i)
+        writer.finish()
     return path
