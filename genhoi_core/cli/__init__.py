@@ -15,7 +15,7 @@ from importlib.metadata import entry_points
 from genhoi_core import __version__
 from genhoi_core.errors import GenHOIError
 
-_GROUPS = ("generate", "data", "train", "eval", "sim")  # modules under genhoi_core.cli
+_GROUPS = ("generate", "batch", "data", "train", "eval", "sim")  # modules under genhoi_core.cli
 _PLUGIN_GROUP = "genhoi.cli"  # entry points of other packages (genhoi_ros adds `bringup`)
 
 _DESCRIPTION = """\
