@@ -1,9 +1,17 @@
+# SPDX-License-Identifier: Apache-2.0
 """Installs genhoi_core (ROS-free library) and genhoi_ros (ROS 2 nodes) as one
 ament_python package named genhoi_ros. See README.md for the two ways to build
-(scripts/bootstrap.sh into .venv, or colcon on a ROS 2 Jazzy install)."""
+(scripts/bootstrap.sh into .venv, or colcon on a ROS 2 Jazzy install).
+
+Python: tested on 3.11 only (the ROS 2 Jazzy PyPI wheels are built for it);
+python_requires is >=3.10 because the code uses 3.10 library features (e.g.
+``dataclass(kw_only=True)`` in genhoi_core.models.text_motion). Python 3.9, RHEL 9's
+default interpreter, is NOT supported; this file itself keeps to 3.9 syntax so
+pip there prints the python_requires refusal instead of a SyntaxError."""
 
 from glob import glob
 from pathlib import Path
+from typing import Dict, List, Tuple
 
 from setuptools import find_packages, setup
 
@@ -11,21 +19,30 @@ PACKAGE = "genhoi_ros"
 ROOT = Path(__file__).resolve().parent
 
 
-def tree(folder: str, pattern: str = "**/*") -> list[tuple[str, list[str]]]:
+def tree(folder: str, pattern: str = "**/*") -> List[Tuple[str, List[str]]]:
     """data_files entries installing folder/<pattern> under share/<PACKAGE>/, keeping
     sub-folders; [] when the folder is missing or empty (globs tolerate empty dirs)."""
-    grouped: dict[str, list[str]] = {}
-    for path in sorted(glob(f"{folder}/{pattern}", root_dir=ROOT, recursive=True)):
-        if (ROOT / path).is_file() and "__pycache__" not in path:
+    grouped: Dict[str, List[str]] = {}
+    for full in sorted(ROOT.glob(f"{folder}/{pattern}")):  # Path.glob: glob(root_dir=) needs 3.10
+        path = full.relative_to(ROOT).as_posix()
+        if full.is_file() and "__pycache__" not in path:
             grouped.setdefault(str(Path(path).parent), []).append(path)
     return [(f"share/{PACKAGE}/{parent}", paths) for parent, paths in grouped.items()]
 
 
-def asset_globs() -> list[str]:
+def asset_globs() -> List[str]:
     """package_data patterns for every file under genhoi_core/assets/ (any depth)."""
     assets = ROOT / "genhoi_core" / "assets"
     dirs = [assets, *sorted(d for d in assets.rglob("*") if d.is_dir())] if assets.is_dir() else []
     return [f"{d.relative_to(ROOT / 'genhoi_core').as_posix()}/*" for d in dirs]
+
+
+def weight_globs() -> List[str]:
+    """package_data patterns for every shipped weight file under genhoi_core/weights/ (any depth:
+    the ablation checkpoints sit one level deeper than the main ones)."""
+    weights = ROOT / "genhoi_core" / "weights"
+    dirs = [weights, *sorted(d for d in weights.rglob("*") if d.is_dir())] if weights.is_dir() else []
+    return [f"{d.relative_to(ROOT / 'genhoi_core').as_posix()}/*" for d in dirs if "__pycache__" not in d.parts]
 
 
 data_files = [
@@ -40,13 +57,14 @@ setup(
     name=PACKAGE,
     version="0.1.0",
     packages=find_packages(include=["genhoi_core", "genhoi_core.*", "genhoi_ros", "genhoi_ros.*"]),
-    package_data={"genhoi_core": ["weights/*.npz", "weights/*/*.safetensors", "weights/*/*.json", *asset_globs()]},
+    package_data={"genhoi_core": [*weight_globs(), *asset_globs()]},
     include_package_data=False,
     data_files=data_files,
     install_requires=["setuptools"],
     zip_safe=False,
     maintainer="genhoi maintainers",
-    maintainer_email="genhoi-maintainers@example.com",
+    maintainer_email="genhoi-maintainers@users.noreply.github.com",
+    url="https://github.com/genhoi/genhoi",
     description="Text + object mesh -> 4D human-object interaction (GenHOI), with ROS 2 nodes.",
     license="Apache-2.0",
     python_requires=">=3.10",

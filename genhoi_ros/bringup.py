@@ -1,6 +1,8 @@
+# SPDX-License-Identifier: Apache-2.0
 """Launch-free bringup: the generator and replay nodes in one process.
 
-``genhoi bringup [--params config/genhoi.yaml] [--record out.mcap]`` (or
+``genhoi bringup [--params config/genhoi.yaml] [--namespace NS] [--use-sim-time]
+[--record out.mcap]`` (or
 :func:`run`) starts the same nodes as ``launch/genhoi.launch.py`` with the same
 ros2 params YAML, on one MultiThreadedExecutor, until SIGINT or SIGTERM; then it
 cancels the running generation, ends waiting goals, destroys the nodes, shuts
@@ -23,6 +25,7 @@ shutdown waits for them.
 from __future__ import annotations
 
 import os
+import re
 import signal
 import threading
 import time
@@ -81,6 +84,19 @@ def load_params_file(path: str | os.PathLike) -> dict[str, dict]:
     result = {name: dict(shared) for name in NODE_NAMES}
     result.update({name: {**shared, **own} for name, own in nodes.items()})
     return result
+
+
+_NAMESPACE_RE = re.compile(r"^/?([A-Za-z][A-Za-z0-9_]*)(/[A-Za-z][A-Za-z0-9_]*)*$")
+
+
+def check_namespace(namespace: str) -> str:
+    """``namespace`` as an absolute ROS namespace ('' stays ''), or GenHOIError naming the rule."""
+    if not namespace or namespace == "/":
+        return ""
+    if not _NAMESPACE_RE.match(namespace):
+        raise GenHOIError(f"namespace {namespace!r} is not a ROS namespace (letters, digits, '_', tokens "
+                          "separated by '/', each starting with a letter)")
+    return namespace if namespace.startswith("/") else "/" + namespace
 
 
 def parameter_overrides(values: dict):
@@ -189,12 +205,17 @@ def main_for(node_class, name: str, args=None) -> int:
 
 
 def run(params_file: str | os.PathLike | None = None, *, record: str | os.PathLike | None = None,
-        install_signal_handlers: bool = True, stop: threading.Event | None = None, pipeline=None) -> int:
+        namespace: str = "", use_sim_time: bool = False, install_signal_handlers: bool = True,
+        stop: threading.Event | None = None, pipeline=None) -> int:
     """``genhoi bringup``: generator + replay until SIGINT/SIGTERM (or ``stop``); returns 0.
 
+    ``namespace``: the nodes' namespace (``robot1`` -> ``/robot1/generator/...``);
+    every genhoi topic is relative, so a second bringup in another namespace is
+    independent (give it a ``frame_prefix`` parameter too, for /tf).
+    ``use_sim_time``: stamps and the stream follow ``/clock``.
     Raises GenHOIError for a bad params file or a node that cannot start
-    (weights missing, bad parameter value). ``pipeline``: a ready pipeline for
-    the generator (tests).
+    (weights missing, bad parameter value, bad namespace). ``pipeline``: a ready
+    pipeline for the generator (tests).
     """
     from rclpy.exceptions import ParameterException
 
@@ -204,13 +225,17 @@ def run(params_file: str | os.PathLike | None = None, *, record: str | os.PathLi
     params_file = params_file or default_params_file()
     values = load_params_file(params_file) if params_file else {name: {} for name in NODE_NAMES}
     recorders: list[Recorder] = []
+    namespace = check_namespace(namespace)
+    if use_sim_time:
+        for name in NODE_NAMES:
+            values.setdefault(name, {})["use_sim_time"] = True
 
     def make_nodes(context):
         nodes = []
         try:
-            nodes.append(GeneratorNode(context=context, pipeline=pipeline,
+            nodes.append(GeneratorNode(context=context, pipeline=pipeline, namespace=namespace,
                                        parameter_overrides=parameter_overrides(values.get("generator", {}))))
-            nodes.append(ReplayNode(context=context,
+            nodes.append(ReplayNode(context=context, namespace=namespace,
                                     parameter_overrides=parameter_overrides(values.get("replay", {}))))
         except ParameterException as err:
             for node in nodes:

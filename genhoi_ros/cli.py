@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """``genhoi bringup``: the ROS 2 generator + replay nodes in one process, without ``launch``.
 
 This is a ``genhoi.cli`` entry-point plugin (setup.py): genhoi_core's CLI finds
@@ -16,6 +17,11 @@ def add_parser(subparsers) -> None:
     parser.add_argument("--params", metavar="YAML", default=None,
                         help="ros2 params file (generator: / replay: ros__parameters); "
                              "default: the installed config/genhoi.yaml")
+    parser.add_argument("--namespace", metavar="NS", default="",
+                        help="ROS namespace of both nodes, e.g. robot1 (topics become /robot1/generator/...); "
+                             "set a frame_prefix parameter too when several instances share /tf")
+    parser.add_argument("--use-sim-time", action="store_true",
+                        help="stamp and stream in /clock time (sets use_sim_time on both nodes)")
     parser.add_argument("--record", metavar="OUT.mcap", default=None,
                         help="write each generated trajectory as OUT_001.mcap, OUT_002.mcap, ... "
                              "(standard ROS 2 messages)")
@@ -29,4 +35,4 @@ def _run(args) -> int:
         from genhoi_core.errors import GenHOIError
 
         raise GenHOIError(f"genhoi bringup needs rclpy and genhoi_msgs ({err}); run `make bootstrap`") from None
-    return run(args.params, record=args.record)
+    return run(args.params, record=args.record, namespace=args.namespace, use_sim_time=args.use_sim_time)

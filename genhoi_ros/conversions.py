@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """The one place where genhoi_core types become ROS messages and back.
 
 * :func:`sequence_to_msg` / :func:`msg_to_sequence`:
@@ -29,8 +30,8 @@ from typing import Any
 import numpy as np
 
 from genhoi_core import rotations, skeleton
-from genhoi_core.errors import SequenceError
-from genhoi_core.geometry.mesh import ObjectMesh
+from genhoi_core.errors import MeshTooLargeError, SequenceError
+from genhoi_core.geometry.mesh import DEFAULT_MAX_FACES, ObjectMesh
 from genhoi_core.sequence import HOISequence
 
 from builtin_interfaces.msg import Time
@@ -50,7 +51,10 @@ _FRAME_FIELDS: dict[str, tuple[int, ...]] = {
     "object_orientations": (4,),
     "contact_probabilities": (_NUM_CONTACTS,),
 }
-_MIN_QUAT_NORM = 1e-6  # a quaternion shorter than this has no direction: refused, not normalised
+_VERTICES_PER_FACE = 3  # a mesh of F triangles references at most 3F vertices (as in ObjectMesh)
+_MIN_QUAT_NORM = 1e-6
+_MAX_METADATA_CHARS = 1 << 20  # characters of metadata_json; a sequence's own metadata is a few kB
+_MAX_METADATA_DEPTH = 32  # levels of nested JSON objects/arrays in metadata_json  # a quaternion shorter than this has no direction: refused, not normalised
 
 
 def _f32(values: np.ndarray) -> array:
@@ -112,6 +116,18 @@ def sequence_to_msg(seq: HOISequence, *, request_id: str = "", frame_id: str = "
     return msg
 
 
+def _json_depth(value: Any) -> int:
+    """Nesting depth of decoded JSON (0 for a scalar), iteratively: no recursion limit to hit."""
+    depth, stack = 0, [(value, 1)]
+    while stack:
+        item, level = stack.pop()
+        children = item.values() if isinstance(item, dict) else item if isinstance(item, list) else None
+        if children is not None:
+            depth = max(depth, level)
+            stack.extend((child, level + 1) for child in children)
+    return depth
+
+
 def _frames_array(msg: HOITrajectory, field: str, num_frames: int) -> np.ndarray:
     per_frame = _FRAME_FIELDS[field]
     values = np.frombuffer(getattr(msg, field), dtype=np.float32)
@@ -168,10 +184,18 @@ def msg_to_sequence(msg: HOITrajectory, *, object_mesh: ObjectMesh | None = None
 
     metadata: dict = {}
     if msg.metadata_json:
+        if len(msg.metadata_json) > _MAX_METADATA_CHARS:
+            raise SequenceError(f"metadata_json has {len(msg.metadata_json)} characters; the limit is "
+                                f"{_MAX_METADATA_CHARS}")
         try:
             metadata = json.loads(msg.metadata_json)
         except json.JSONDecodeError as err:
             raise SequenceError(f"metadata_json is not valid JSON: {err}") from None
+        except RecursionError:
+            raise SequenceError(f"metadata_json is nested too deeply; the limit is {_MAX_METADATA_DEPTH} "
+                                "levels") from None
+        if _json_depth(metadata) > _MAX_METADATA_DEPTH:
+            raise SequenceError(f"metadata_json is nested too deeply; the limit is {_MAX_METADATA_DEPTH} levels")
         if not isinstance(metadata, dict):
             raise SequenceError(f"metadata_json must encode a JSON object, got {type(metadata).__name__}")
 
@@ -201,18 +225,28 @@ def mesh_to_msg(mesh: ObjectMesh) -> Mesh:
     return msg
 
 
-def msg_to_mesh(msg: Mesh, *, name: str = "") -> ObjectMesh:
+def msg_to_mesh(msg: Mesh, *, name: str = "", max_faces: int = DEFAULT_MAX_FACES) -> ObjectMesh:
     """An :class:`ObjectMesh` from a ``shape_msgs/Mesh`` (vertices in metres).
 
-    Raises the :class:`genhoi_core.errors.MeshError` subclass that ObjectMesh's
-    validation picks (empty, non-finite, out-of-range indices, scale...).
+    The vertex and triangle counts are checked against ``max_faces`` (and
+    ``3 * max_faces`` vertices, :data:`genhoi_core.geometry.mesh.DEFAULT_MAX_VERTICES`
+    at the default) before any array is built: MeshTooLargeError names the limit.
+    Then ObjectMesh's validation raises the :class:`genhoi_core.errors.MeshError`
+    subclass it picks (empty, non-finite, out-of-range indices, scale...).
     """
+    max_vertices = _VERTICES_PER_FACE * max_faces
+    if len(msg.triangles) > max_faces:
+        raise MeshTooLargeError(f"{name or 'mesh'}: {len(msg.triangles)} triangles; the limit is {max_faces} "
+                                "(max_mesh_faces)")
+    if len(msg.vertices) > max_vertices:
+        raise MeshTooLargeError(f"{name or 'mesh'}: {len(msg.vertices)} vertices; the limit is {max_vertices} "
+                                f"(3 x max_mesh_faces {max_faces})")
     vertices = np.array([(p.x, p.y, p.z) for p in msg.vertices], dtype=np.float64).reshape(-1, 3)
     if msg.triangles:
         faces = np.stack([np.asarray(t.vertex_indices, dtype=np.int64) for t in msg.triangles])
     else:
         faces = np.zeros((0, 3), dtype=np.int64)
-    return ObjectMesh.from_arrays(vertices, faces, name=name)
+    return ObjectMesh.from_arrays(vertices, faces, name=name, max_faces=max_faces)
 
 
 _REPORT_ROS_ONLY = ("header", "request_id")  # message fields the genhoi_core report does not have

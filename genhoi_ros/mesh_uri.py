@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """Mesh URIs from ROS requests, resolved to files inside allowed roots only.
 
 A goal's ``object_mesh_uri``, the generator's ``mesh_uri`` parameter and a
@@ -7,20 +8,29 @@ the network, so a URI is turned into a path under these rules
 
 * accepted forms: a plain path (``/data/box.obj``, or ``box.obj`` relative to
   each root in turn), ``file:///abs/path.obj`` (host empty or ``localhost``) and
-  ``package://genhoi_ros/<path>`` (the package's share directory). Any other
-  scheme (``http``, ``https``, ``ftp``, ``data``, ``package://<other>``...) is
-  refused: the nodes never fetch anything from the network;
+  ``package://<package>/<path>`` (that package's share directory, found through
+  the ament index). Any other scheme (``http``, ``https``, ``ftp``, ``data``...)
+  is refused: the nodes never fetch anything from the network;
 * a ``..`` component is refused outright (before any resolution);
 * the path is resolved (symlinks followed) and must then lie inside one of the
   resolved roots, so a symlink inside a root that points elsewhere is refused;
 * it must be an existing regular file (no directory, FIFO or device), and its
   size is checked against ``max_bytes`` before a byte is read.
 
-Roots are plain paths or ``package://genhoi_ros[/<sub>]``. For the package
-share directory, the resolved targets of its top-level entries also count as
+Roots are plain paths or ``package://<package>[/<sub>]``. The default
+(:func:`default_mesh_roots`) is genhoi_ros's share directory, the object meshes
+shipped with genhoi_core (``box.obj``...) and the user data folder
+``$XDG_DATA_HOME/genhoi/meshes`` (``~/.local/share/genhoi/meshes``). For a
+package share directory, the resolved targets of its top-level entries also count as
 inside it: a development install (``scripts/bootstrap.sh``) links
 ``share/genhoi_ros/sim`` etc. to the source tree, and those links are part of
 the installed package, not an escape. User roots get no such allowance.
+
+A refusal that depends on the file system (missing, not a regular file, outside
+the roots after following links, unreadable) gives one uniform message that
+names only the URI as given and the roots, so a caller learns nothing about
+files outside the roots (whether one exists, where a link points). Refusals of
+the URI's form (scheme, ``..``) say what is wrong with it.
 
 Every refusal raises :class:`MeshUriError`, a
 :class:`genhoi_core.errors.MeshError`, so the generator reports it as
@@ -31,6 +41,7 @@ and only when a ``package://`` URI is used.
 from __future__ import annotations
 
 import os
+import re
 import stat
 from pathlib import Path, PurePosixPath
 from urllib.parse import unquote, urlsplit
@@ -42,27 +53,45 @@ __all__ = ["PACKAGE", "MeshUriError", "default_mesh_roots", "package_share", "re
 PACKAGE = "genhoi_ros"
 _PACKAGE_PREFIX = f"package://{PACKAGE}"
 DEFAULT_MAX_BYTES = 128 * 2**20  # bytes; the same default as ObjectMesh.load
+SHIPPED_OBJECTS = Path(__file__).resolve().parents[1] / "genhoi_core" / "assets" / "objects"
+_PACKAGE_NAME_RE = re.compile(r"^[a-z][a-z0-9_]*$")  # REP-144 package names
 
 
 class MeshUriError(MeshError):
     """A mesh URI is refused (scheme, traversal, outside the roots, not a file, too big)."""
 
 
-def package_share() -> Path:
-    """The share directory of genhoi_ros (ament index), or MeshUriError."""
+def package_share(package: str = PACKAGE) -> Path:
+    """The share directory of ``package`` (ament index), or MeshUriError."""
     try:
         from ament_index_python.packages import PackageNotFoundError, get_package_share_directory
     except ImportError as err:  # pragma: no cover - ament_index_python ships with rclpy
         raise MeshUriError(f"package:// URIs need ament_index_python ({err})") from None
+    if not _PACKAGE_NAME_RE.match(package):
+        raise MeshUriError(f"{package!r} is not a ROS package name")
     try:
-        return Path(get_package_share_directory(PACKAGE))
-    except (PackageNotFoundError, ValueError, LookupError) as err:
-        raise MeshUriError(f"package {PACKAGE} is not in the ament index (AMENT_PREFIX_PATH): {err}") from None
+        return Path(get_package_share_directory(package))
+    except (PackageNotFoundError, ValueError, LookupError):
+        raise MeshUriError(f"package {package!r} is not in the ament index (AMENT_PREFIX_PATH)") from None
+
+
+def user_mesh_dir() -> Path:
+    """``$XDG_DATA_HOME/genhoi/meshes`` (default ``~/.local/share/genhoi/meshes``): a user's own meshes."""
+    base = os.environ.get("XDG_DATA_HOME") or os.path.join(os.path.expanduser("~"), ".local", "share")
+    return Path(base) / "genhoi" / "meshes"
 
 
 def default_mesh_roots() -> list[str]:
-    """Roots used when the ``mesh_roots`` parameter is left at its default."""
-    return [_PACKAGE_PREFIX]
+    """Roots used when the ``mesh_roots`` parameter is left at its default (see the module docstring)."""
+    return [_PACKAGE_PREFIX, str(SHIPPED_OBJECTS), str(user_mesh_dir())]
+
+
+def _split_package(text: str) -> tuple[str, str] | None:
+    """``(package, rest)`` of a ``package://package/rest`` string, else None."""
+    if not text.startswith("package://"):
+        return None
+    package, _, rest = text[len("package://"):].partition("/")
+    return package, rest
 
 
 def _relative_parts(text: str, what: str) -> tuple[str, ...]:
@@ -74,15 +103,16 @@ def _relative_parts(text: str, what: str) -> tuple[str, ...]:
 
 def _root_dirs(root: str) -> list[Path]:
     """The resolved directories that count as inside ``root``."""
-    if root == _PACKAGE_PREFIX or root.startswith(_PACKAGE_PREFIX + "/"):
-        share = package_share()
-        sub = share.joinpath(*_relative_parts(root[len(_PACKAGE_PREFIX):].lstrip("/"), "mesh root"))
+    package = _split_package(root)
+    if package is not None:
+        share = package_share(package[0])
+        sub = share.joinpath(*_relative_parts(package[1].lstrip("/"), "mesh root"))
         dirs = [sub.resolve()]
         if sub == share and share.is_dir():  # installed links (development install), see module docstring
             dirs += [entry.resolve() for entry in share.iterdir() if entry.is_symlink()]
         return dirs
     if "://" in root:
-        raise MeshUriError(f"mesh root {root!r}: only plain paths and {_PACKAGE_PREFIX}[/...] are allowed")
+        raise MeshUriError(f"mesh root {root!r}: only plain paths and package://<package>[/...] are allowed")
     if not root:
         raise MeshUriError("an empty mesh root is not allowed")
     return [Path(os.path.expanduser(root)).resolve()]
@@ -105,15 +135,13 @@ def _candidates(uri: str, roots: list[tuple[str, list[Path]]]) -> list[Path]:
             raise MeshUriError(f"mesh URI {uri!r}: a file:// URI needs an absolute path")
         return [Path(path)]
     if scheme == "package":
-        if split.netloc != PACKAGE:
-            raise MeshUriError(f"mesh URI {uri!r}: only package://{PACKAGE}/... is allowed")
         rel = _relative_parts(unquote(split.path).lstrip("/"), "mesh path")
         if not rel:
             raise MeshUriError(f"mesh URI {uri!r} names no file")
-        return [package_share().joinpath(*rel)]
+        return [package_share(split.netloc).joinpath(*rel)]
     if scheme and len(scheme) > 1:  # "http://", "ftp:", "data:"... (a 1-letter scheme would be a drive)
         raise MeshUriError(f"mesh URI {uri!r}: scheme {scheme!r} is not allowed; use a path, file:// or "
-                           f"{_PACKAGE_PREFIX}/... (nothing is fetched from the network)")
+                           "package://<package>/... (nothing is fetched from the network)")
     parts = _relative_parts(uri, "mesh path")
     path = Path(os.path.expanduser(uri))
     if path.is_absolute():
@@ -143,19 +171,19 @@ def resolve_mesh_uri(uri: str, roots, *, max_bytes: int = DEFAULT_MAX_BYTES) -> 
         raise MeshUriError("no mesh roots are configured (parameter mesh_roots): mesh files are disabled")
     allowed = [d for _, dirs in resolved_roots for d in dirs]
     names = ", ".join(r for r, _ in resolved_roots)
+    refused = MeshUriError(f"mesh URI {uri!r}: no readable regular file by that name inside the allowed mesh "
+                           f"roots ({names}); a path outside the allowed mesh roots is refused")
     for candidate in _candidates(uri, resolved_roots):
         try:
             real = candidate.resolve(strict=True)
-        except (FileNotFoundError, NotADirectoryError):
+            if not any(real == d or real.is_relative_to(d) for d in allowed):
+                raise refused  # before any further look at a file outside the roots
+            info = real.stat()
+        except (OSError, RuntimeError):  # missing, symlink loop, permission: the same answer as outside
             continue
-        except (OSError, RuntimeError) as err:  # symlink loop, permission
-            raise MeshUriError(f"mesh URI {uri!r}: cannot resolve {candidate}: {err}") from None
-        if not any(real == d or real.is_relative_to(d) for d in allowed):
-            raise MeshUriError(f"mesh URI {uri!r} resolves to {real}, outside the allowed mesh roots ({names})")
-        info = real.stat()
         if not stat.S_ISREG(info.st_mode):
-            raise MeshUriError(f"mesh URI {uri!r}: {real} is not a regular file")
+            continue
         if info.st_size > max_bytes:
-            raise MeshUriError(f"mesh URI {uri!r}: {real} has {info.st_size} bytes; the limit is {max_bytes}")
+            raise MeshUriError(f"mesh URI {uri!r} has {info.st_size} bytes; the limit is {max_bytes}")
         return real
-    raise MeshUriError(f"mesh URI {uri!r}: no such file in the allowed mesh roots ({names})")
+    raise refused

@@ -378,3 +378,27 @@ def error_diagnostic_array_msg(reason: str, *, request_id: str = "", stamp: Time
     values = [KeyValue(key="request_id", value=request_id), KeyValue(key="reason", value=reason)]
     return DiagnosticArray(header=Header(stamp=stamp or Time()),
                            status=[_status(DiagnosticStatus.ERROR, f"trajectory not checked: {reason}", values)])
+
+
+REPLAY_STATUS_NAME = "genhoi: replay"
+
+
+def replay_status_msg(stats, *, queue_depth: int, queue_limit: int, alive: bool,
+                      stamp: Time | None = None) -> DiagnosticArray:
+    """The replay node's periodic status: ERROR when its checker thread died, WARN when the queue is full
+    or trajectories were refused or lost, else OK; counts and the last verdict as KeyValues."""
+    if not alive:
+        level, message = DiagnosticStatus.ERROR, "checker thread stopped"
+    elif queue_depth >= queue_limit:
+        level, message = DiagnosticStatus.WARN, f"queue full ({queue_depth}/{queue_limit})"
+    elif stats.refused or stats.lost:
+        level, message = DiagnosticStatus.WARN, f"{stats.refused} refused, {stats.lost} lost so far"
+    else:
+        level, message = DiagnosticStatus.OK, "ok"
+    values = [KeyValue(key="queue depth", value=str(queue_depth)), KeyValue(key="queue limit", value=str(queue_limit)),
+              KeyValue(key="checked", value=str(stats.checked)), KeyValue(key="refused", value=str(stats.refused)),
+              KeyValue(key="lost", value=str(stats.lost)), KeyValue(key="last verdict", value=stats.last_verdict),
+              KeyValue(key="last request_id", value=stats.last_request_id)]
+    return DiagnosticArray(header=Header(stamp=stamp or Time()),
+                           status=[DiagnosticStatus(level=level, name=REPLAY_STATUS_NAME, message=message,
+                                                    hardware_id=HARDWARE_ID, values=values)])

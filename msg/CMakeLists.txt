@@ -21,6 +21,7 @@ find_package(action_msgs REQUIRED)
 rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/HOITrajectory.msg"
   "msg/PlausibilityReport.msg"
+  "srv/CheckPlausibility.srv"
   "action/GenerateHOI.action"
   DEPENDENCIES std_msgs shape_msgs action_msgs
 )

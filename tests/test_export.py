@@ -236,9 +236,18 @@ def test_write_mcap_round_trip(tmp_path):
     for m in messages:
         by_topic.setdefault(m.channel.topic, []).append(m)
     assert {t: len(v) for t, v in by_topic.items()} == {
-        "/genhoi/joint_states": 45, "/genhoi/object_pose": 45, "/genhoi/markers": 45, "/genhoi/text": 1}
+        "/genhoi/joint_states": 45, "/genhoi/object_pose": 45, "/genhoi/markers": 45, "/genhoi/text": 1,
+        "/tf": 45, "/tf_static": 1, "/robot_description": 1}
     assert {m.schema.name for m in messages} == {mcap_writer.JOINT_STATE_TYPE, mcap_writer.POSE_STAMPED_TYPE,
-                                                 mcap_writer.MARKER_ARRAY_TYPE, mcap_writer.STRING_TYPE}
+                                                 mcap_writer.MARKER_ARRAY_TYPE, mcap_writer.STRING_TYPE,
+                                                 mcap_writer.TF_TYPE}
+    # /tf: every moving URDF joint + the object, stamped like the joint states; QoS metadata on every channel
+    tf0 = by_topic["/tf"][0].ros_msg.transforms
+    assert len(tf0) == ros_layout.NUM_POSITIONS + 1 and tf0[-1].child_frame_id == mcap_writer.OBJECT_FRAME
+    assert {t.child_frame_id for t in by_topic["/tf_static"][0].ros_msg.transforms} == {"left_hand", "right_hand"}
+    assert by_topic["/robot_description"][0].ros_msg.data.startswith("<?xml")
+    qos = {m.channel.topic: m.channel.metadata["offered_qos_profiles"] for m in messages}
+    assert "durability: transient_local" in qos["/tf_static"] and "durability: volatile" in qos["/tf"]
     assert {m.schema.encoding for m in messages} == {"ros2msg"}
     assert by_topic["/genhoi/text"][0].ros_msg.data == seq.text
     assert by_topic["/genhoi/text"][0].log_time_ns == start
@@ -293,7 +302,7 @@ def test_write_mcap_metadata_and_options(tmp_path):
         topics = {channel.topic for channel in reader.get_summary().channels.values()}
     assert meta["genhoi"]["text"] == seq.text and float(meta["genhoi"]["fps"]) == 30.0
     assert topics == {"/robot1/hoi/joint_states", "/robot1/hoi/object_pose", "/robot1/hoi/markers",
-                      "/robot1/hoi/text"}
+                      "/robot1/hoi/text", "/tf", "/tf_static", "/robot_description"}
     for bad in ({"topic_prefix": "genhoi"}, {"topic_prefix": "/genhoi/"}, {"frame_id": "/world"},
                 {"frame_id": ""}, {"compression": "gzip"}, {"start_time_ns": -1}):
         with pytest.raises(GenHOIError):
@@ -308,7 +317,8 @@ def test_write_mcap_without_object(tmp_path):
     seq.metadata["has_object"] = False
     messages = _read_messages(mcap_writer.write_mcap(seq, tmp_path / "h.mcap"))
     topics = {m.channel.topic for m in messages}
-    assert topics == {"/genhoi/joint_states", "/genhoi/markers", "/genhoi/text"}
+    assert topics == {"/genhoi/joint_states", "/genhoi/markers", "/genhoi/text", "/tf", "/tf_static",
+                      "/robot_description"}
     assert all(len(m.ros_msg.markers) == 2 + 3 * len(body.BODY_PARTS) for m in messages
                if m.channel.topic == "/genhoi/markers")
 

@@ -243,6 +243,7 @@ def test_bad_requests_abort_with_error_codes_and_node_keeps_serving(graph, pipel
         (_goal(object_mesh_uri="https://example.com/box.obj"), Result.INVALID_MESH, "scheme"),
         (_goal(object_mesh_uri=f"{tmp_path}/../{outside.name}"), Result.INVALID_MESH, ".."),
         (_goal(object_mesh_uri="escape.obj"), Result.INVALID_MESH, "outside the allowed mesh roots"),
+        (_goal(_box(), candidates=17), Result.INVALID_OPTIONS, "candidates"),
         (_goal(_box(), text="   "), Result.INVALID_TEXT, "empty"),
         (_goal(_box(), sampler="euler"), Result.INVALID_OPTIONS, "sampler"),
         (_goal(_box(), num_frames=100_000), Result.INVALID_OPTIONS, "num_frames"),
@@ -368,16 +369,24 @@ def test_mesh_uri_resolution_is_restricted_to_the_roots(tmp_path):
     assert mesh_uri.resolve_mesh_uri("file://localhost" + str(want), roots) == want
     refused = {
         "../outside/secret.obj": "..", f"{root}/sub/../../outside/secret.obj": "..",
-        str(outside / "secret.obj"): "outside the allowed", "link.obj": "outside the allowed",
-        "linkdir/secret.obj": "outside the allowed", "http://example.com/a.obj": "scheme",
+        "http://example.com/a.obj": "scheme",
         "ftp://h/a.obj": "scheme", "data:,v 0 0 0": "scheme", "file://evil.com/etc/x.obj": "local file",
-        "package://other_pkg/x.obj": "only package://genhoi_ros", "fifo.obj": "not a regular file",
-        "sub": "not a regular file", "missing.obj": "no such file", "": "no mesh uri",
+        "package://other_pkg/x.obj": "not in the ament index", "": "no mesh uri",
     }
     for uri, words in refused.items():
         with pytest.raises(mesh_uri.MeshUriError, match=None) as info:
             mesh_uri.resolve_mesh_uri(uri, roots)
         assert words in str(info.value).lower(), (uri, str(info.value))
+    # Refusals that depend on the file system: one message naming only the URI and the roots, so a
+    # caller cannot tell a missing file from one outside the roots, nor where a link points.
+    uniform = [str(outside / "secret.obj"), str(outside / "missing.obj"), "link.obj", "linkdir/secret.obj",
+               "fifo.obj", "sub", "missing.obj", (outside / "secret.obj").as_uri()]
+    for uri in uniform:
+        with pytest.raises(mesh_uri.MeshUriError) as info:
+            mesh_uri.resolve_mesh_uri(uri, roots)
+        assert str(info.value) == (f"mesh URI {uri!r}: no readable regular file by that name inside the allowed "
+                                   f"mesh roots ({root}); a path outside the allowed mesh roots is refused")
+        assert "secret" not in str(info.value).replace(uri, "") and str(outside) not in str(info.value).replace(uri, "")
     with pytest.raises(mesh_uri.MeshUriError, match="limit is 1024"):
         mesh_uri.resolve_mesh_uri("big.obj", roots, max_bytes=1024)
     with pytest.raises(mesh_uri.MeshUriError, match="no mesh roots"):

@@ -17,7 +17,17 @@ topic                       type                                 content
 ``<prefix>/object_pose``    geometry_msgs/msg/PoseStamped        object pose, canonical -> world
 ``<prefix>/markers``        visualization_msgs/msg/MarkerArray   bones, joints, object mesh
 ``<prefix>/text``           std_msgs/msg/String                  the prompt, once, at start
+``/tf``                     tf2_msgs/msg/TFMessage               body URDF joints + object
+``/tf_static``              tf2_msgs/msg/TFMessage               fixed hand joints, once
+``/robot_description``      std_msgs/msg/String                  the URDF, once, at start
 ==========================  ===================================  ==========================
+
+``/tf`` holds, per frame, every moving URDF joint's transform (exactly what
+robot_state_publisher computes from the JointState, :mod:`urdf_tf`) and the
+object's ``frame_id -> genhoi_object``; the URDF's root link is ``frame_id``.
+Every channel carries rosbag2's ``offered_qos_profiles`` metadata (Jazzy YAML
+form): transient-local depth 1 for ``/tf_static``, ``/robot_description`` and the
+text, volatile otherwise, so ``ros2 bag play`` re-offers them with the right QoS.
 
 ``object_pose`` and the object marker are left out when the sequence has no
 object (``metadata["has_object"] is False``, e.g. a loaded AMASS motion); the
@@ -41,6 +51,7 @@ import numpy as np
 from genhoi_core import rotations, skeleton
 from genhoi_core.errors import FileFormatError, GenHOIError
 from genhoi_core.export import ros_layout
+from genhoi_core.export.urdf_tf import UrdfKinematics
 from genhoi_core.fileio import atomic_open
 
 # ---------------------------------------------------------------- .msg definitions
@@ -77,6 +88,9 @@ MSG_DEFINITIONS: dict[str, str] = {
         "bool mesh_use_embedded_materials",
     ]),
     "visualization_msgs/MarkerArray": "Marker[] markers",
+    "geometry_msgs/Transform": "Vector3 translation\nQuaternion rotation",
+    "geometry_msgs/TransformStamped": "std_msgs/Header header\nstring child_frame_id\nTransform transform",
+    "tf2_msgs/TFMessage": "geometry_msgs/TransformStamped[] transforms",
 }
 
 _PRIMITIVES = {"bool", "byte", "char", "float32", "float64", "int8", "uint8", "int16", "uint16", "int32",
@@ -136,6 +150,36 @@ JOINT_STATE_TYPE = "sensor_msgs/msg/JointState"
 POSE_STAMPED_TYPE = "geometry_msgs/msg/PoseStamped"
 MARKER_ARRAY_TYPE = "visualization_msgs/msg/MarkerArray"
 STRING_TYPE = "std_msgs/msg/String"
+TF_TYPE = "tf2_msgs/msg/TFMessage"
+TF_TOPIC, TF_STATIC_TOPIC, DESCRIPTION_TOPIC = "/tf", "/tf_static", "/robot_description"
+OBJECT_FRAME = "genhoi_object"  # TF child frame of the object pose, as the ROS nodes publish it
+_MAX_SECONDS, _MAX_NANOSECONDS = 2147483647, 4294967295  # rosbag2's "infinite" duration
+
+
+def qos_profile_yaml(*, depth: int, transient_local: bool) -> str:
+    """rosbag2's ``offered_qos_profiles`` channel metadata (Jazzy YAML form) for one reliable profile."""
+    infinite = f"\n    sec: {_MAX_SECONDS}\n    nsec: {_MAX_NANOSECONDS}"
+    return (f"- history: keep_last\n  depth: {depth}\n  reliability: reliable\n"
+            f"  durability: {'transient_local' if transient_local else 'volatile'}\n"
+            f"  deadline:{infinite}\n  lifespan:{infinite}\n  liveliness: automatic\n"
+            f"  liveliness_lease_duration:{infinite}\n  avoid_ros_namespace_conventions: false\n")
+
+
+def _register_channel(writer, topic: str, schema, qos_yaml: str) -> None:
+    """Register ``topic`` with QoS metadata before mcap_ros2 would register it without any.
+
+    mcap_ros2 0.6's Writer has no metadata argument: this uses its inner mcap writer and
+    channel table (pinned in requirements.txt), so write_message then finds the channel.
+    """
+    writer._channel_ids[topic] = writer._writer.register_channel(
+        topic=topic, message_encoding="cdr", schema_id=schema.id, metadata={"offered_qos_profiles": qos_yaml})
+
+
+def _transform_dict(parent: str, child: str, time_ns: int, xyz, quat_xyzw) -> dict:
+    return {"header": ros_layout.header_dict(time_ns, parent), "child_frame_id": child,
+            "transform": {"translation": {"x": float(xyz[0]), "y": float(xyz[1]), "z": float(xyz[2])},
+                          "rotation": {"x": float(quat_xyzw[0]), "y": float(quat_xyzw[1]),
+                                       "z": float(quat_xyzw[2]), "w": float(quat_xyzw[3])}}}
 
 _TOPIC_RE = re.compile(r"^(/[A-Za-z_][A-Za-z0-9_]*)+$")
 _FRAME_RE = re.compile(r"^[A-Za-z_][A-Za-z0-9_/]*$")
@@ -189,11 +233,23 @@ def write_mcap(seq, path: str | os.PathLike, *, frame_id: str = "world", topic_p
         triangles = ros_layout.object_marker_triangles(seq.object_mesh, max_object_faces)
     positions = ros_layout.joint_state_positions(seq)
     quats = rotations.matrix_to_quat_xyzw(np.asarray(seq.object_rot, np.float64))
+    urdf = ros_layout.urdf_xml(seq.rest_offsets, root_link=frame_id)
+    kinematics = UrdfKinematics(urdf)
+    body_t, body_q = kinematics.moving_transforms(positions, ros_layout.joint_state_names())
 
     with atomic_open(path, overwrite=overwrite) as stream:  # temp file beside path, no links followed, modes follow the umask
         writer = Writer(stream, compression=compression_type)
         schemas = {t: writer.register_msgdef(t, concatenated_definition(t))
-                   for t in (JOINT_STATE_TYPE, POSE_STAMPED_TYPE, MARKER_ARRAY_TYPE, STRING_TYPE)}
+                   for t in (JOINT_STATE_TYPE, POSE_STAMPED_TYPE, MARKER_ARRAY_TYPE, STRING_TYPE, TF_TYPE)}
+        channels = [(topics["joint_states"], JOINT_STATE_TYPE, 10, False),
+                    (topics["object_pose"], POSE_STAMPED_TYPE, 10, False),
+                    (topics["markers"], MARKER_ARRAY_TYPE, 10, False), (topics["text"], STRING_TYPE, 1, True),
+                    (TF_TOPIC, TF_TYPE, 100, False), (TF_STATIC_TOPIC, TF_TYPE, 1, True),
+                    (DESCRIPTION_TOPIC, STRING_TYPE, 1, True)]
+        for topic, type_name, depth, latched in channels:
+            if topic == topics["object_pose"] and not has_object:
+                continue
+            _register_channel(writer, topic, schemas[type_name], qos_profile_yaml(depth=depth, transient_local=latched))
         writer.add_metadata("genhoi", {
             "text": seq.text, "fps": repr(float(seq.fps)), "num_frames": str(seq.num_frames),
             "frame_id": frame_id, "start_time_ns": str(int(start_time_ns)),
@@ -207,6 +263,11 @@ def write_mcap(seq, path: str | os.PathLike, *, frame_id: str = "world", topic_p
         t0 = int(start_time_ns)
         writer.write_message(topics["text"], schemas[STRING_TYPE], ros_layout.string_dict(seq.text),
                              log_time=t0, publish_time=t0)
+        writer.write_message(DESCRIPTION_TOPIC, schemas[STRING_TYPE], ros_layout.string_dict(urdf),
+                             log_time=t0, publish_time=t0)
+        fixed_t, fixed_q = kinematics.fixed_transforms()
+        static = [_transform_dict(j.parent, j.child, t0, fixed_t[f], fixed_q[f]) for f, j in enumerate(kinematics.fixed)]
+        writer.write_message(TF_STATIC_TOPIC, schemas[TF_TYPE], {"transforms": static}, log_time=t0, publish_time=t0)
         for i in range(seq.num_frames):
             t = ros_layout.frame_time_ns(i, seq.fps, t0)
             writer.write_message(topics["joint_states"], schemas[JOINT_STATE_TYPE],
@@ -217,6 +278,12 @@ def write_mcap(seq, path: str | os.PathLike, *, frame_id: str = "world", topic_p
                         "pose": ros_layout.pose_dict(seq.object_pos[i], quats[i])}
                 writer.write_message(topics["object_pose"], schemas[POSE_STAMPED_TYPE], pose,
                                      log_time=t, publish_time=t, sequence=i)
+            transforms = [_transform_dict(j.parent, j.child, t, body_t[i, m], body_q[i, m])
+                          for m, j in enumerate(kinematics.moving)]
+            if has_object:
+                transforms.append(_transform_dict(frame_id, OBJECT_FRAME, t, seq.object_pos[i], quats[i]))
+            writer.write_message(TF_TOPIC, schemas[TF_TYPE], {"transforms": transforms},
+                                 log_time=t, publish_time=t, sequence=i)
             markers = ros_layout.marker_array_dict(seq, i, t, frame_id, object_triangles=triangles)
             writer.write_message(topics["markers"], schemas[MARKER_ARRAY_TYPE], markers,
                                  log_time=t, publish_time=t, sequence=i)
