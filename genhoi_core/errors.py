@@ -56,3 +56,11 @@ class OutputError(GenHOIError):
 
 class IntegrityError(WeightsError):
     """A shipped weight file does not match its sha256 in the manifest."""
+
+
+class ConfigError(GenHOIError):
+    """A model or run configuration has an unknown field, a wrong type or a value out of range."""
+
+
+class DeviceError(GenHOIError):
+    """A torch device name that is malformed or not present on this machine."""

@@ -9,16 +9,20 @@ cosine similarity to the query embedding.
 from __future__ import annotations
 
 import os
+import zipfile
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 import torch
 
 from genhoi_core import rotations
 from genhoi_core.errors import FileFormatError
-from genhoi_core.sequence import HOISequence
+from genhoi_core.fileio import atomic_open
+from genhoi_core.sequence import HOISequence, check_fps
 
 LIBRARY_FORMAT_VERSION = 1
+MAX_LIBRARY_BYTES = 1024 * 2**20  # bytes, file and decompressed size of a library (the shipped one is 2.8 MB)
 
 
 @dataclass
@@ -47,7 +51,11 @@ class MotionLibrary:
                    fps=float(sequences[0].fps))
 
     def save(self, path: str | os.PathLike) -> None:
-        np.savez_compressed(path, version=LIBRARY_FORMAT_VERSION, root_pos=self.root_pos.astype(np.float32),
+        with atomic_open(path) as stream:
+            self._write(stream)
+
+    def _write(self, stream) -> None:
+        np.savez_compressed(stream, version=LIBRARY_FORMAT_VERSION, root_pos=self.root_pos.astype(np.float32),
                             local_rot6d=self.local_rot6d.astype(np.float16), rest_offsets=self.rest_offsets,
                             texts=np.array(self.texts), text_motion=self.text_motion,
                             embeddings=self.embeddings.astype(np.float16), encoder=np.array(self.encoder),
@@ -55,18 +63,57 @@ class MotionLibrary:
 
     @classmethod
     def load(cls, path: str | os.PathLike) -> "MotionLibrary":
+        """Read a library written by :meth:`save` (FileFormatError for anything else, truncated included)."""
+        from genhoi_core.models.loading import verify_file
+
+        path = Path(path)
+        if not path.is_file():
+            raise FileFormatError(f"motion library {path} does not exist or is not a file")
+        if path.stat().st_size > MAX_LIBRARY_BYTES:
+            raise FileFormatError(f"motion library {path} is {path.stat().st_size} bytes, over the limit of "
+                                  f"{MAX_LIBRARY_BYTES}")
+        verify_file(path)  # against the shipped weights' MANIFEST.sha256 where there is one
         try:
+            with zipfile.ZipFile(path) as archive:
+                inflated = sum(info.file_size for info in archive.infolist())
+            if inflated > MAX_LIBRARY_BYTES:
+                raise FileFormatError(f"motion library {path} decompresses to {inflated} bytes, over the limit of "
+                                      f"{MAX_LIBRARY_BYTES}")
             with np.load(path, allow_pickle=False) as data:
                 if int(data["version"]) != LIBRARY_FORMAT_VERSION:
                     raise FileFormatError(f"{path}: motion library version {int(data['version'])}, "
                                           f"expected {LIBRARY_FORMAT_VERSION}")
-                return cls(root_pos=data["root_pos"].astype(np.float32),
-                           local_rot6d=data["local_rot6d"].astype(np.float32),
-                           rest_offsets=data["rest_offsets"], texts=[str(t) for t in data["texts"]],
-                           text_motion=data["text_motion"], embeddings=data["embeddings"].astype(np.float32),
-                           encoder=str(data["encoder"]), fps=float(data["fps"]))
-        except (OSError, KeyError, ValueError) as err:
-            raise FileFormatError(f"cannot read motion library {path}: {err}") from None
+                library = cls(root_pos=data["root_pos"].astype(np.float32),
+                              local_rot6d=data["local_rot6d"].astype(np.float32),
+                              rest_offsets=data["rest_offsets"], texts=[str(t) for t in data["texts"]],
+                              text_motion=data["text_motion"], embeddings=data["embeddings"].astype(np.float32),
+                              encoder=str(data["encoder"]), fps=float(data["fps"]))
+        except FileFormatError:
+            raise
+        except (OSError, KeyError, ValueError, TypeError, EOFError, zipfile.BadZipFile) as err:
+            raise FileFormatError(f"cannot read motion library {path} (truncated or corrupt?): "
+                                  f"{type(err).__name__}: {err}") from None
+        library._check_consistent(path)
+        return library
+
+    def _check_consistent(self, path: Path) -> None:
+        n, m = self.root_pos.shape[0] if self.root_pos.ndim == 3 else -1, len(self.texts)
+        shapes_ok = (self.root_pos.ndim == 3 and self.root_pos.shape[2] == 3 and self.local_rot6d.ndim == 4
+                     and self.local_rot6d.shape[:2] == self.root_pos.shape[:2]
+                     and self.local_rot6d.shape[2:] == (22, 6) and self.rest_offsets.shape == (n, 24, 3)
+                     and self.embeddings.ndim == 2 and self.embeddings.shape[0] == m
+                     and self.text_motion.shape == (m,))
+        if not shapes_ok or n < 1 or m < 1:
+            raise FileFormatError(f"motion library {path} has inconsistent arrays (root_pos {self.root_pos.shape}, "
+                                  f"local_rot6d {self.local_rot6d.shape}, {m} texts, embeddings "
+                                  f"{self.embeddings.shape})")
+        if not (np.issubdtype(self.text_motion.dtype, np.integer) and 0 <= self.text_motion.min()
+                and self.text_motion.max() < n):
+            raise FileFormatError(f"motion library {path}: text_motion must index its {n} motions")
+        for name in ("root_pos", "local_rot6d", "embeddings", "rest_offsets"):
+            if not np.isfinite(getattr(self, name)).all():
+                raise FileFormatError(f"motion library {path}: {name} has NaN/inf values")
+        check_fps(self.fps)
 
     def __len__(self) -> int:
         return int(self.root_pos.shape[0])

@@ -111,7 +111,7 @@ class GenHOIPipeline:
     def from_pretrained(cls, weights_dir: str | os.PathLike | None = None, *, device: str = "cpu",
                         contactdm_name: str = "contactdm_small") -> "GenHOIPipeline":
         from genhoi_core.motion_library import MotionLibrary
-        from genhoi_core.training.checkpoint import load_model
+        from genhoi_core.models.loading import load_model
 
         root = Path(weights_dir) if weights_dir else DEFAULT_WEIGHTS_DIR
         anchornet, _, _ = load_model(root / "anchornet_small", kind="anchornet")
@@ -126,7 +126,7 @@ class GenHOIPipeline:
 
     def with_contactdm(self, checkpoint_dir: str | os.PathLike) -> "GenHOIPipeline":
         """This pipeline with another ContactDM checkpoint (the ablations); the rest is shared."""
-        from genhoi_core.training.checkpoint import load_model
+        from genhoi_core.models.loading import load_model
 
         contactdm, _, extras = load_model(checkpoint_dir, kind="contactdm")
         return GenHOIPipeline(anchornet=self.anchornet, contactdm=contactdm, contactdm_normalizer=extras["normalizer"],

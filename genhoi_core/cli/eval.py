@@ -114,7 +114,7 @@ def _anchornet(args) -> int:
     from genhoi_core.data.store import HOIStore
     from genhoi_core.evaluation.anchornet import NearestNeighbourBaseline, evaluate_keyframes, keyframe_dataset
     from genhoi_core.pipeline import DEFAULT_WEIGHTS_DIR
-    from genhoi_core.training.checkpoint import load_model
+    from genhoi_core.models.loading import load_model
     from genhoi_core.training.loop import load_text_embeddings
 
     torch.manual_seed(0)

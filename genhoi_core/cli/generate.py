@@ -107,9 +107,11 @@ def run(args) -> int:
     from genhoi_core.geometry.mesh import ObjectMesh
     from genhoi_core.metrics import evaluate_sequence
     from genhoi_core.models.guidance import GuidanceConfig
+    from genhoi_core.models.loading import resolve_device
     from genhoi_core.pipeline import GenHOIPipeline, SamplerOptions
 
     out = _prepare_out(args.out, overwrite=args.overwrite)
+    device = resolve_device(args.device)
     mesh = ObjectMesh.load(args.object)
     sampler = SamplerOptions(name=args.sampler, steps=args.steps,
                              guidance=GuidanceConfig(enabled=not args.no_guidance))
@@ -117,7 +119,7 @@ def run(args) -> int:
     # everything is written into a private staging folder that replaces --out in one step at the end
     with sigterm_raises(), staged_output_dir(out) as stage:
         started = time.perf_counter()
-        pipeline = GenHOIPipeline.from_pretrained(args.weights, device=args.device)
+        pipeline = GenHOIPipeline.from_pretrained(args.weights, device=str(device))
         load_s = time.perf_counter() - started
         progress = _StageProgress(tqdm)
         result = pipeline.generate(args.text, mesh, motion=motion, motion_source=args.motion_source,

@@ -170,8 +170,8 @@ def _load_config_file(path: Path, config_cls):
     if isinstance(data, dict) and "config" in data and "kind" in data:  # a checkpoint's config.json
         data = data["config"]
     try:
-        return config_cls(**data)
-    except (TypeError, AssertionError) as err:
+        return config_cls.from_json(json.dumps(data))  # checks field names and types
+    except (TypeError, GenHOIError) as err:
         raise GenHOIError(f"--config {path} is not a valid {config_cls.__name__}: {err}") from None
 
 

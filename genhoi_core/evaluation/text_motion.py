@@ -37,7 +37,7 @@ __all__ = ["DEFAULT_WEIGHTS", "TextMotionConfig", "TextMotionEncoder", "frechet_
 
 def load_text_motion(path: str | Path = DEFAULT_WEIGHTS, *, device: str = "cpu") -> TextMotionEncoder:
     """The extractor of a checkpoint directory (default: the shipped one), in eval mode."""
-    from genhoi_core.training.checkpoint import load_model
+    from genhoi_core.models.loading import load_model
 
     return load_model(path, kind="text_motion", device=device)[0]
 

@@ -37,6 +37,7 @@ Repairs done silently (documented, deterministic):
 from __future__ import annotations
 
 import hashlib
+import io
 import math
 import os
 from pathlib import Path
@@ -68,6 +69,7 @@ __all__ = [
 
 DEFAULT_MAX_FACES = 200_000  # faces; bounds the cost of brute-force SDF queries and sampling
 DEFAULT_MAX_FILE_BYTES = 128 * 2**20  # bytes, files above this are refused before parsing
+_TEXT_FORMATS = ("obj", "off")  # always text (STL and PLY may be binary, GLB is)
 _VERTICES_PER_FACE = 3  # a mesh of F triangles references at most 3F vertices; more are refused, not held
 DEFAULT_MAX_VERTICES = _VERTICES_PER_FACE * DEFAULT_MAX_FACES  # vertices, the limit at the default max_faces
 DEFAULT_MIN_EXTENT_M = 0.01  # metres, largest side of the smallest plausible object (1 cm)
@@ -259,7 +261,8 @@ class ObjectMesh:
 
         file_type = suffix[1:]
         try:
-            loaded = trimesh.load(str(path), file_type=file_type, force="mesh", process=False)
+            loaded = trimesh.load(_text_safe_source(path, file_type), file_type=file_type, force="mesh",
+                                  process=False)
         except Exception as err:  # trimesh raises ValueError, IndexError, JSON errors, ...
             raise FileFormatError(
                 f"{path}: cannot parse as {file_type.upper()} ({type(err).__name__}: {err})"
@@ -595,6 +598,23 @@ def _check_count(what: str, value: Any, *, minimum: int) -> int:
     if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < minimum:
         raise GenHOIError(f"{what} must be an int >= {minimum}, got {value!r}")
     return int(value)
+
+
+def _text_safe_source(path: Path, file_type: str):
+    """``path``, or for a text format that is not UTF-8, its bytes re-encoded from Latin-1.
+
+    trimesh guesses other encodings with the optional ``charset_normalizer``
+    package and fails without it; the numbers in an OBJ/OFF are ASCII, so a stray
+    Latin-1 byte (a comment, a material name) decodes losslessly as Latin-1.
+    """
+    if file_type not in _TEXT_FORMATS:
+        return str(path)
+    data = path.read_bytes()
+    try:
+        data.decode("utf-8")
+    except UnicodeDecodeError:
+        return io.BytesIO(data.decode("latin-1").encode("utf-8"))
+    return str(path)
 
 
 def _length(values: Any) -> int:

@@ -24,7 +24,7 @@ from dataclasses import dataclass
 import torch
 from torch import nn
 
-from genhoi_core.errors import GenHOIError
+from genhoi_core.errors import ConfigError, GenHOIError
 from genhoi_core.geometry.pointops import index_points, knn
 from genhoi_core.models.layers import JsonConfig, mlp
 from genhoi_core.nn.kabsch import kabsch
@@ -49,8 +49,8 @@ class AnchorNetConfig(JsonConfig):
     center_jitter_m: float = 0.05  # training: KNN around the true centre plus this noise (metres, std)
 
     def __post_init__(self):
-        assert self.pointnet in POINTNET_CONFIGS, \
-            f"pointnet must be one of {tuple(POINTNET_CONFIGS)}, got {self.pointnet!r}"
+        if self.pointnet not in POINTNET_CONFIGS:
+            raise ConfigError(f"pointnet must be one of {tuple(POINTNET_CONFIGS)}, got {self.pointnet!r}")
 
     @classmethod
     def small(cls, **overrides) -> "AnchorNetConfig":

@@ -27,6 +27,7 @@ from torch import nn
 
 from genhoi_core import representation as rep
 from genhoi_core.data.dataset import CA_HUMAN_POINTS, CA_OBJECT_POINTS, POINT_SAMPLINGS
+from genhoi_core.errors import ConfigError
 from genhoi_core.models.layers import FusionBlock, JsonConfig, mlp, sinusoidal_embedding
 from genhoi_core.nn.pointnet2 import CPU_MSG, PAPER_MSG, SMALL_MSG, PointNet2Encoder
 
@@ -59,13 +60,16 @@ class ContactDMConfig(JsonConfig):
     extra: dict = field(default_factory=dict)
 
     def __post_init__(self):
-        assert self.fusion in FUSIONS, f"fusion must be one of {FUSIONS}, got {self.fusion!r}"
-        assert self.point_sampling in POINT_SAMPLINGS, \
-            f"point_sampling must be one of {POINT_SAMPLINGS}, got {self.point_sampling!r}"
-        assert self.pointnet in POINTNET_CONFIGS, \
-            f"pointnet must be one of {tuple(POINTNET_CONFIGS)}, got {self.pointnet!r}"
-        assert self.d_model % self.num_heads == 0, "d_model must be divisible by num_heads"
-        assert self.num_keyframes >= 1, "num_keyframes must be >= 1"
+        if self.fusion not in FUSIONS:
+            raise ConfigError(f"fusion must be one of {FUSIONS}, got {self.fusion!r}")
+        if self.point_sampling not in POINT_SAMPLINGS:
+            raise ConfigError(f"point_sampling must be one of {POINT_SAMPLINGS}, got {self.point_sampling!r}")
+        if self.pointnet not in POINTNET_CONFIGS:
+            raise ConfigError(f"pointnet must be one of {tuple(POINTNET_CONFIGS)}, got {self.pointnet!r}")
+        if self.num_heads < 1 or self.d_model < 1 or self.d_model % self.num_heads != 0:
+            raise ConfigError(f"d_model ({self.d_model}) must be a positive multiple of num_heads ({self.num_heads})")
+        if self.num_keyframes < 1:
+            raise ConfigError(f"num_keyframes must be >= 1, got {self.num_keyframes}")
 
     @classmethod
     def small(cls, **overrides) -> "ContactDMConfig":

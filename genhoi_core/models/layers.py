@@ -4,10 +4,12 @@ from __future__ import annotations
 
 import json
 import math
-from dataclasses import asdict
+from dataclasses import asdict, fields
 
 import torch
 from torch import nn
+
+from genhoi_core.errors import ConfigError
 
 
 def sinusoidal_embedding(positions: torch.Tensor, dim: int, *, max_period: float = 10000.0) -> torch.Tensor:
@@ -53,6 +55,10 @@ class FusionBlock(nn.Module):
         return tokens + self.dropout(self.ff(self.norm_ff(tokens)))
 
 
+_JSON_TYPES = {"int": (int,), "float": (int, float), "str": (str,), "bool": (bool,), "dict": (dict,)}
+_MAX_CONFIG_INT = 2**20  # no size, count or step field of a genhoi model config is anywhere near a million
+
+
 class JsonConfig:
     """Mixin for model-config dataclasses: the JSON saved beside the weights."""
 
@@ -61,4 +67,29 @@ class JsonConfig:
 
     @classmethod
     def from_json(cls, text: str):
-        return cls(**json.loads(text))
+        """The config in ``text``; ConfigError for bad JSON, unknown fields or a wrong-typed value."""
+        try:
+            values = json.loads(text)
+        except ValueError as err:
+            raise ConfigError(f"{cls.__name__}: not valid JSON: {err}") from None
+        if not isinstance(values, dict):
+            raise ConfigError(f"{cls.__name__}: expected a JSON object, got {type(values).__name__}")
+        types = {f.name: f.type for f in fields(cls)}
+        unknown = sorted(set(values) - set(types))
+        if unknown:
+            raise ConfigError(f"{cls.__name__}: unknown fields {unknown}")
+        for name, value in values.items():
+            _check_field(cls.__name__, name, types[name], value)
+        return cls(**values)
+
+
+def _check_field(owner: str, name: str, annotation, value) -> None:
+    expected = _JSON_TYPES.get(str(annotation))
+    if expected is None:
+        return  # types JSON cannot mix up (none today)
+    if isinstance(value, bool) and bool not in expected:
+        raise ConfigError(f"{owner}.{name} must be {annotation}, got {value!r}")
+    if not isinstance(value, expected):
+        raise ConfigError(f"{owner}.{name} must be {annotation}, got {type(value).__name__} {value!r}")
+    if isinstance(value, int) and not isinstance(value, bool) and not -_MAX_CONFIG_INT <= value <= _MAX_CONFIG_INT:
+        raise ConfigError(f"{owner}.{name} = {value} is outside [-{_MAX_CONFIG_INT}, {_MAX_CONFIG_INT}]")

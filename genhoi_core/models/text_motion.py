@@ -35,6 +35,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from genhoi_core import skeleton
+from genhoi_core.errors import ConfigError
 from genhoi_core.models.layers import JsonConfig, mlp
 from genhoi_core.text import available_text_encoders
 
@@ -58,11 +59,14 @@ class TextMotionConfig(JsonConfig):
     fps: float = 30.0  # Hz; motions at other rates are refused (the convolutions see frames, not seconds)
 
     def __post_init__(self):
-        assert self.hidden_dim % 2 == 0, f"hidden_dim must be even (bidirectional GRU), got {self.hidden_dim}"
-        assert self.embed_dim >= 1 and self.conv_layers >= 0, "embed_dim must be >= 1 and conv_layers >= 0"
-        assert self.temperature > 0 and self.fps > 0, "temperature and fps must be > 0"
-        assert self.text_encoder in available_text_encoders(), \
-            f"text_encoder must be one of {available_text_encoders()}, got {self.text_encoder!r}"
+        if self.hidden_dim < 2 or self.hidden_dim % 2:
+            raise ConfigError(f"hidden_dim must be even and >= 2 (bidirectional GRU), got {self.hidden_dim}")
+        if self.embed_dim < 1 or self.conv_layers < 0:
+            raise ConfigError("embed_dim must be >= 1 and conv_layers >= 0")
+        if not (self.temperature > 0 and self.fps > 0):
+            raise ConfigError("temperature and fps must be > 0")
+        if self.text_encoder not in available_text_encoders():
+            raise ConfigError(f"text_encoder must be one of {available_text_encoders()}, got {self.text_encoder!r}")
 
     @classmethod
     def small(cls, **overrides) -> "TextMotionConfig":

@@ -10,9 +10,9 @@
                                in the safetensors metadata
     DIR/trainer.json           step, epoch, seed, EMA counters... (what resume needs)
 
-``load_model`` is the inference entry point: it builds the network from
-config.json and loads the weights with ``safetensors.torch.load_file`` (the EMA
-weights for diffusion models). ``load_training_state`` is the resume entry point.
+``load_model`` is the inference entry point; it lives in
+:mod:`genhoi_core.models.loading` (which never imports the training code) and is
+re-exported here. ``load_training_state`` is the resume entry point.
 Files named ``*.pt``/``*.pth``/``*.ckpt``/``*.pkl`` are refused: unpickling runs
 arbitrary code.
 """
@@ -21,54 +21,34 @@ from __future__ import annotations
 
 import json
 import os
-import tempfile
 from dataclasses import asdict
 from pathlib import Path
 from typing import Any
 
 import torch
 from safetensors import SafetensorError
-from safetensors.torch import load_file, save_file
+from safetensors.torch import save
 from torch import nn
 
 from genhoi_core.errors import WeightsError
+from genhoi_core.fileio import atomic_write_bytes, atomic_write_text
+from genhoi_core.models.loading import (CHECKPOINT_FORMAT_VERSION, CONFIG_FILE, DIFFUSION_KINDS, EMA_PREFIX, KINDS,
+                                        MODEL_FILE, NORMALIZER_PREFIX, PICKLE_SUFFIXES, _load_strict, _load_tensors,
+                                        _split, build_model, load_model, read_checkpoint_config)
 
-CHECKPOINT_FORMAT_VERSION = 1
-MODEL_FILE = "model.safetensors"
-CONFIG_FILE = "config.json"
 OPTIMIZER_FILE = "optimizer.safetensors"
 TRAINER_FILE = "trainer.json"
-EMA_PREFIX = "ema."
-NORMALIZER_PREFIX = "normalizer."
-PICKLE_SUFFIXES = (".pt", ".pth", ".ckpt", ".pkl", ".pickle")
-KINDS = ("anchornet", "contactdm", "prior", "text_motion")
-DIFFUSION_KINDS = ("contactdm", "prior")
 
 __all__ = [
-    "CHECKPOINT_FORMAT_VERSION", "CONFIG_FILE", "DIFFUSION_KINDS", "KINDS", "MODEL_FILE", "OPTIMIZER_FILE",
-    "TRAINER_FILE", "has_checkpoint", "load_model", "load_training_state", "optimizer_state_from_tensors",
-    "optimizer_state_to_tensors", "read_checkpoint_config", "save_checkpoint",
+    "CHECKPOINT_FORMAT_VERSION", "CONFIG_FILE", "DIFFUSION_KINDS", "EMA_PREFIX", "KINDS", "MODEL_FILE",
+    "NORMALIZER_PREFIX", "OPTIMIZER_FILE", "PICKLE_SUFFIXES", "TRAINER_FILE", "build_model", "has_checkpoint",
+    "load_model", "load_training_state", "optimizer_state_from_tensors", "optimizer_state_to_tensors",
+    "read_checkpoint_config", "save_checkpoint",
 ]
+# _load_strict, _load_tensors and _split come from models/loading.py too (resume, trainers and tests use them)
 
 
-# --------------------------------------------------------------------------- model registry
-
-def _model_classes(kind: str):
-    """(model class, config class) of a checkpoint kind (imported lazily)."""
-    if kind == "anchornet":
-        from genhoi_core.models.anchornet import AnchorNet, AnchorNetConfig
-
-        return AnchorNet, AnchorNetConfig
-    if kind in DIFFUSION_KINDS:
-        from genhoi_core.models.contactdm import ContactDM, ContactDMConfig
-
-        return ContactDM, ContactDMConfig
-    if kind == "text_motion":  # the FID / R-precision feature extractor
-        from genhoi_core.models.text_motion import TextMotionConfig, TextMotionEncoder
-
-        return TextMotionEncoder, TextMotionConfig
-    raise WeightsError(f"unknown checkpoint kind {kind!r}; valid kinds are {', '.join(KINDS)}")
-
+# --------------------------------------------------------------------------- wrappers
 
 def unwrap(model: nn.Module) -> nn.Module:
     """The bare network inside DistributedDataParallel / a loss wrapper."""
@@ -83,29 +63,9 @@ def unwrap(model: nn.Module) -> nn.Module:
 
 # --------------------------------------------------------------------------- small file helpers
 
-def _atomic_write_bytes(path: Path, write) -> None:
-    """Write via a temporary file in the same directory, then rename (never a half file)."""
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    os.close(fd)
-    try:
-        write(tmp)
-        os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes 0600 files; use the usual permissions
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-
-
-def _umask() -> int:
-    mask = os.umask(0)
-    os.umask(mask)
-    return mask
-
-
 def _write_json(path: Path, data: dict) -> None:
     text = json.dumps(data, indent=2, sort_keys=True, default=_json_default) + "\n"
-    _atomic_write_bytes(path, lambda tmp: Path(tmp).write_text(text))
+    atomic_write_text(path, text)
 
 
 def _json_default(value):
@@ -123,17 +83,7 @@ def _json_default(value):
 def _save_tensors(path: Path, tensors: dict[str, torch.Tensor], metadata: dict[str, str]) -> None:
     # clone: safetensors refuses tensors that share storage; contiguous CPU copies always work
     flat = {k: v.detach().to("cpu").contiguous().clone() for k, v in tensors.items()}
-    _atomic_write_bytes(path, lambda tmp: save_file(flat, tmp, metadata=metadata))
-
-
-def _load_tensors(path: Path, device: str | torch.device = "cpu") -> dict[str, torch.Tensor]:
-    path = Path(path)
-    if not path.is_file():
-        raise WeightsError(f"checkpoint file {path} is missing")
-    try:
-        return load_file(str(path), device=str(device))
-    except (SafetensorError, OSError, ValueError, RuntimeError) as err:
-        raise WeightsError(f"{path} is not a readable safetensors file: {err}") from None
+    atomic_write_bytes(path, save(flat, metadata=metadata))
 
 
 def _metadata(path: Path) -> dict[str, str]:
@@ -146,51 +96,10 @@ def _metadata(path: Path) -> dict[str, str]:
         raise WeightsError(f"{path} is not a readable safetensors file: {err}") from None
 
 
-def _refuse_pickle(path: Path) -> None:
-    if path.suffix.lower() in PICKLE_SUFFIXES:
-        raise WeightsError(f"{path}: pickle checkpoints are refused; convert to safetensors "
-                           f"(a directory with {MODEL_FILE} + {CONFIG_FILE})")
-
-
-def _resolve_dir(dir_or_file: str | os.PathLike) -> Path:
-    """The checkpoint directory of a directory or of its model.safetensors file."""
-    path = Path(dir_or_file)
-    _refuse_pickle(path)
-    if path.is_dir():
-        if not (path / MODEL_FILE).is_file():
-            pickles = sorted(p.name for p in path.iterdir() if p.suffix.lower() in PICKLE_SUFFIXES)
-            if pickles:
-                raise WeightsError(f"{path} holds {', '.join(pickles)} but no {MODEL_FILE}: "
-                                   "pickle checkpoints are refused; convert to safetensors")
-            raise WeightsError(f"{path} is not a genhoi checkpoint: {MODEL_FILE} is missing")
-        return path
-    if path.is_file():
-        if path.suffix != ".safetensors":
-            raise WeightsError(f"{path} is not a safetensors file; pass a checkpoint directory "
-                               f"({MODEL_FILE} + {CONFIG_FILE})")
-        return path.parent
-    raise WeightsError(f"checkpoint {path} does not exist")
-
-
 def has_checkpoint(directory: str | os.PathLike) -> bool:
     """True when ``directory`` holds a resumable checkpoint (trainer.json + model)."""
     d = Path(directory)
     return (d / TRAINER_FILE).is_file() and (d / MODEL_FILE).is_file()
-
-
-def read_checkpoint_config(dir_or_file: str | os.PathLike) -> dict:
-    """The parsed config.json of a checkpoint."""
-    directory = _resolve_dir(dir_or_file)
-    path = directory / CONFIG_FILE
-    if not path.is_file():
-        raise WeightsError(f"{directory} has {MODEL_FILE} but no {CONFIG_FILE}; the architecture is unknown")
-    try:
-        meta = json.loads(path.read_text())
-    except json.JSONDecodeError as err:
-        raise WeightsError(f"{path} is not valid JSON: {err}") from None
-    if not isinstance(meta, dict) or "kind" not in meta or "config" not in meta:
-        raise WeightsError(f"{path} is not a genhoi checkpoint config (needs 'kind' and 'config')")
-    return meta
 
 
 # --------------------------------------------------------------------------- optimizer state
@@ -304,87 +213,7 @@ def save_checkpoint(directory: str | os.PathLike, *, model: nn.Module, config, k
     return out
 
 
-# --------------------------------------------------------------------------- load
-
-def _split(tensors: dict[str, torch.Tensor]):
-    model, ema, norm = {}, {}, {}
-    for key, value in tensors.items():
-        if key.startswith(EMA_PREFIX):
-            ema[key[len(EMA_PREFIX):]] = value
-        elif key.startswith(NORMALIZER_PREFIX):
-            norm[key] = value
-        else:
-            model[key] = value
-    return model, ema, norm
-
-
-def _load_strict(module: nn.Module, state: dict[str, torch.Tensor], source: str) -> None:
-    try:
-        module.load_state_dict(state, strict=True)
-    except RuntimeError as err:
-        detail = str(err).strip().splitlines()
-        summary = "; ".join(line.strip() for line in detail[:6])
-        raise WeightsError(f"{source}: the weights do not match the architecture in {CONFIG_FILE} "
-                           f"(was the config edited, or the file mixed up?): {summary}") from None
-
-
-def build_model(meta: dict, *, source: str = "checkpoint"):
-    """(model, config) from a parsed config.json."""
-    kind = meta["kind"]
-    model_cls, config_cls = _model_classes(kind)
-    try:
-        config = config_cls.from_json(json.dumps(meta["config"]))
-    except (TypeError, AssertionError, ValueError) as err:
-        raise WeightsError(f"{source}: {CONFIG_FILE} does not describe a valid {config_cls.__name__}: {err}") from None
-    try:
-        model = model_cls(config)
-    except (AssertionError, ValueError, KeyError) as err:
-        raise WeightsError(f"{source}: cannot build {model_cls.__name__} from {CONFIG_FILE}: {err}") from None
-    return model, config
-
-
-def load_model(dir_or_file: str | os.PathLike, *, kind: str | None, device: str | torch.device = "cpu",
-               use_ema: bool = True):
-    """Build a trained network from a checkpoint directory (or its model.safetensors).
-
-    Args:
-        kind: the expected kind ("anchornet", "contactdm", "prior"); None accepts any.
-        use_ema: for diffusion models, load the EMA weights (the inference model)
-            instead of the raw training weights.
-
-    Returns:
-        ``(model, config, extras)``: the model in eval mode on ``device``; extras holds
-        ``kind``, ``normalizer`` (FeatureNormalizer or None), ``ema`` (True when EMA
-        weights were loaded), ``step``, ``text_encoder``, ``text_dim``, ``meta`` (config.json)
-        and ``directory``.
-
-    Raises:
-        WeightsError: pickle files, missing files, unknown kinds, or weights that do
-            not match config.json.
-    """
-    directory = _resolve_dir(dir_or_file)
-    meta = read_checkpoint_config(directory)
-    if kind is not None and meta["kind"] != kind:
-        raise WeightsError(f"{directory} is a {meta['kind']!r} checkpoint, expected {kind!r}")
-    model, config = build_model(meta, source=str(directory))
-    model_state, ema_state, norm_state = _split(_load_tensors(directory / MODEL_FILE))
-    diffusion = meta["kind"] in DIFFUSION_KINDS
-    loaded_ema = bool(diffusion and use_ema and ema_state)
-    _load_strict(model, ema_state if loaded_ema else model_state, str(directory / MODEL_FILE))
-    normalizer = None
-    if diffusion:
-        if not norm_state:
-            raise WeightsError(f"{directory / MODEL_FILE} has no normalizer tensors; a diffusion checkpoint needs "
-                               "the feature normaliser of its training data")
-        from genhoi_core.representation import FeatureNormalizer
-
-        normalizer = FeatureNormalizer.from_state_dict(norm_state)
-    model.to(device).eval()
-    extras = {"kind": meta["kind"], "normalizer": normalizer, "ema": loaded_ema, "step": meta.get("steps"),
-              "text_encoder": meta.get("text_encoder"), "text_dim": meta.get("text_dim"), "meta": meta,
-              "directory": directory}
-    return model, config, extras
-
+# --------------------------------------------------------------------------- resume
 
 def load_training_state(directory: str | os.PathLike, *, model: nn.Module, optimizer=None, ema=None) -> dict:
     """Restore model (raw weights), EMA and optimizer from ``directory``; returns trainer.json.
