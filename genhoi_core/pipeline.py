@@ -2,16 +2,22 @@
 
     motion  = given | retrieved from the motion library | sampled from the prior
     stage 1 = Object-AnchorNet: the object pose at K keyframes of that motion
+              (genhoi_core.stages.keyframes)
     stage 2 = ContactDM: the dense 120-frame window from the keyframes, with
-              reconstruction guidance in the last denoising steps
+              keyframe binding and reconstruction guidance (genhoi_core.stages.densify)
+    stage 3 = the contact-consistent finishing stage (genhoi_core.stages.finishing)
+              and the MuJoCo best-of-N verifier (genhoi_core.stages.verify)
 
-Longer sequences are made of 120-frame windows that overlap by
-``WINDOW_OVERLAP`` frames; the overlap of each new window is fixed to the
-previous window's result (x0 replacement), so the seams are continuous.
+N candidates (``candidates``, default 4) go through stages 1-2 as one tensor
+batch; each is finished, checked in MuJoCo, and the best one is returned with
+every candidate's verdict. Longer sequences are made of 120-frame windows that
+overlap by ``WINDOW_OVERLAP`` frames; the overlap of each new window is fixed
+to the previous window's result (x0 replacement), so the seams are continuous.
 """
 
 from __future__ import annotations
 
+import math
 import os
 import time
 from dataclasses import dataclass, field
@@ -22,32 +28,33 @@ import numpy as np
 import torch
 
 from genhoi_core import representation as rep
-from genhoi_core import rotations, skeleton
 from genhoi_core.body import BodySurface
-from genhoi_core.data.dataset import ObjectGeometryCache, contact_point_set
-from genhoi_core.diffusion import DDIMScheduler, DDPMScheduler, NoiseSchedule, SamplingCancelled, sample
+from genhoi_core.data.dataset import ObjectGeometryCache
+from genhoi_core.diffusion import DDIMScheduler, DDPMScheduler, NoiseSchedule
 from genhoi_core.errors import GenHOIError, SequenceError
 from genhoi_core.geometry.mesh import ObjectMesh
-from genhoi_core.models.guidance import GuidanceConfig, make_guidance_fn
+from genhoi_core.models.guidance import GuidanceConfig
 from genhoi_core.sequence import HOISequence
+from genhoi_core.stages import keyframes as stage1
+from genhoi_core.stages import densify as stage2
+from genhoi_core.stages import finishing as stage3
+from genhoi_core.stages import verify
+from genhoi_core.stages.densify import WINDOW_OVERLAP, GenerationCancelled
 from genhoi_core.text import make_text_encoder, validate_text
 
 DEFAULT_WEIGHTS_DIR = Path(__file__).resolve().parent / "weights"
 SAMPLERS = ("ddim", "ddpm")
 MAX_FRAMES = 1800  # frames (60 s at 30 fps): longer requests are refused, not queued for minutes
 MAX_SAMPLER_STEPS = 1000  # the diffusion has T = 1000 steps
-WINDOW_OVERLAP = 30  # frames shared by consecutive windows
 MOTION_SOURCES = ("given", "retrieval", "prior")
+DEFAULT_CANDIDATES = 4  # best-of-N: candidates generated as one batch and checked in MuJoCo
+MAX_CANDIDATES = 16  # more would only cost time; the batch grows linearly
 
 ProgressFn = Callable[[str, int, int], "bool | None"]  # (stage, step, total) -> False cancels
 
 
 class OptionsError(GenHOIError):
     """Sampler options or frame counts outside their valid range."""
-
-
-class GenerationCancelled(GenHOIError):
-    """The caller's progress callback asked to stop."""
 
 
 @dataclass
@@ -59,6 +66,7 @@ class SamplerOptions:
     # Replace the human and object rows of x0_hat at the keyframes with the stage-1
     # keyframe poses at every step (inpainting, as MDM/CHOIS do for known frames): the
     # masked pose channels alone only condition the denoiser, they do not bind it.
+    # The frames around each keyframe follow it (stages.densify.bind_keyframes), so no seam.
     keyframe_imputation: bool = True
 
     def __post_init__(self):
@@ -77,12 +85,15 @@ class SamplerOptions:
 
 @dataclass
 class GenerationResult:
-    sequence: HOISequence
+    sequence: HOISequence  # the chosen candidate, finished (stage 3): what every consumer gets
     keyframes: list[int]  # frame indices (whole sequence) where AnchorNet placed the object
-    keyframe_object_poses: np.ndarray  # (K_total, 4, 4) world poses from stage 1
+    keyframe_object_poses: np.ndarray  # (K_total, 4, 4) world poses from stage 1 of the chosen candidate
     motion_source: str
     seed: int
     timings_s: dict[str, float]
+    candidates: list[verify.CandidateResult] = field(default_factory=list)  # all of them, the chosen one marked
+    report: object | None = None  # the chosen candidate's PlausibilityReport (None when not verified)
+    raw_sequence: HOISequence | None = None  # the chosen candidate before finishing (stage 2 output)
 
 
 def _frames_of(motion: HOISequence, start: int, count: int) -> HOISequence:
@@ -91,6 +102,13 @@ def _frames_of(motion: HOISequence, start: int, count: int) -> HOISequence:
     return HOISequence(joints=motion.joints[idx], local_rot6d=motion.local_rot6d[idx], root_pos=motion.root_pos[idx],
                        object_pos=motion.object_pos[idx], object_rot=motion.object_rot[idx],
                        contacts=motion.contacts[idx], fps=motion.fps, rest_offsets=motion.rest_offsets)
+
+
+def _checked_candidates(candidates) -> int:
+    if isinstance(candidates, bool) or not isinstance(candidates, (int, np.integer)) \
+            or not 1 <= candidates <= MAX_CANDIDATES:
+        raise OptionsError(f"candidates must be an integer in [1, {MAX_CANDIDATES}], got {candidates!r}")
+    return int(candidates)
 
 
 class GenHOIPipeline:
@@ -139,8 +157,9 @@ class GenHOIPipeline:
     def generate(self, text: str, mesh, *, motion: HOISequence | None = None, motion_source: str | None = None,
                  num_frames: int = rep.WINDOW_FRAMES, seed: int = 0, sampler: SamplerOptions | None = None,
                  callback: ProgressFn | None = None, keyframe_object_poses: np.ndarray | None = None,
+                 candidates: int = DEFAULT_CANDIDATES, finishing: bool = True, verify_physics: bool = True,
                  ) -> GenerationResult:
-        """Generate one interaction.
+        """Generate one interaction, the best of ``candidates``.
 
         Args:
             text: the command, e.g. "lift the box and put it down".
@@ -154,6 +173,11 @@ class GenHOIPipeline:
             callback: ``(stage, step, total)``; returning False cancels.
             keyframe_object_poses: (K_total, 4, 4) world object poses to use in
                 place of AnchorNet's (the paper's GenHOI-GT evaluation).
+            candidates: N, generated as one batch (1..MAX_CANDIDATES).
+            finishing: run stage 3's finishing on every candidate (off: the raw
+                ContactDM output, for ablations).
+            verify_physics: check every candidate in MuJoCo and return the best
+                (a plausible one first); off: the first candidate, unchecked.
         """
         timings: dict[str, float] = {}
         start = time.perf_counter()
@@ -163,6 +187,7 @@ class GenHOIPipeline:
                 or not 1 <= num_frames <= MAX_FRAMES:
             raise OptionsError(f"num_frames must be an integer in [1, {MAX_FRAMES}], got {num_frames!r}")
         num_frames = int(num_frames)
+        count = _checked_candidates(candidates)
         mesh = mesh if isinstance(mesh, ObjectMesh) else ObjectMesh.load(mesh)
         mesh, _ = mesh.canonicalised()
         geometry = self.geometry.get(mesh)
@@ -175,142 +200,92 @@ class GenHOIPipeline:
         if motion is not None:
             if not isinstance(motion, HOISequence):
                 raise SequenceError(f"motion must be an HOISequence, got {type(motion).__name__}")
-            source = "given"
+            source, motions = "given", [motion] * count
         else:
             source = motion_source or ("prior" if self.prior is not None else "retrieval")
             if source not in MOTION_SOURCES[1:]:
                 raise OptionsError(f"motion_source must be one of {MOTION_SOURCES[1:]}, got {source!r}")
-            motion = self._motion_from_source(source, text, text_emb, geometry, num_frames, generator,
-                                              sampler, callback)
+            motions = self._motions_from_source(source, text_emb, geometry, num_frames, generator, sampler,
+                                                callback, count)
         timings["motion"] = time.perf_counter() - t0
 
-        surface = BodySurface(offsets=motion.rest_offsets.astype(np.float64))
-        windows = self._window_starts(num_frames)
-        pieces, all_keyframes, all_poses = [], [], []
-        previous: HOISequence | None = None
-        timings["keyframes"] = timings["diffusion"] = 0.0
-        keyframe_local = rep.keyframe_indices(rep.WINDOW_FRAMES, self.contactdm.config.num_keyframes)
-        for w, window_start in enumerate(windows):
-            window = _frames_of(motion, window_start, rep.WINDOW_FRAMES)
-            t0 = time.perf_counter()
-            self._report(callback, "keyframes", w, len(windows))
-            if keyframe_object_poses is not None:
-                k = len(keyframe_local)
-                poses = np.asarray(keyframe_object_poses, np.float64)[w * k:(w + 1) * k]
-            else:
-                poses = self.keyframe_object_poses(window, keyframe_local, geometry, text_emb, surface)
-            timings["keyframes"] += time.perf_counter() - t0
-            t0 = time.perf_counter()
-            known = None
-            if previous is not None:
-                known = previous.sliced(previous.num_frames - WINDOW_OVERLAP, previous.num_frames)
-            result = self._contactdm_window(window, keyframe_local, poses, geometry, text_emb, surface,
-                                            generator, sampler, callback, known, text=text, mesh=mesh)
-            timings["diffusion"] += time.perf_counter() - t0
-            keep_from = 0 if previous is None else WINDOW_OVERLAP
-            pieces.append(result.sliced(keep_from, result.num_frames))
-            all_keyframes.extend(int(window_start + k) for k in keyframe_local)
-            all_poses.append(poses)
-            previous = result
+        raw, all_keyframes, all_poses = self._stages_1_2(text, mesh, geometry, text_emb, motions, num_frames,
+                                                         generator, sampler, callback, keyframe_object_poses,
+                                                         timings)
+        t0 = time.perf_counter()
+        self._report(callback, "finishing", 0, count)
+        finished = [stage3.finish(seq, mesh) if finishing else seq for seq in raw]
+        timings["finishing"] = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        self._report(callback, "verifying", 0, count)
+        if verify_physics:
+            results = verify.verify_candidates(finished, mesh=mesh)
+        else:
+            results = [verify.CandidateResult(index=i, sequence=s, report=None, score=math.inf)
+                       for i, s in enumerate(finished)]
+        best = verify.choose(results)
+        timings["verify"] = time.perf_counter() - t0
         self._report(callback, "packing", 1, 1)
-        sequence = _concatenate(pieces, num_frames)
+        sequence = best.sequence
         sequence.metadata.update({
             "seed": int(seed), "sampler": sampler.name, "sampler_steps": sampler.steps if sampler.name == "ddim" else 1000,
             "guidance": sampler.guidance.enabled, "keyframes": all_keyframes, "motion_source": source,
-            "windows": [int(s) for s in windows],
+            "windows": [int(s) for s in self._window_starts(num_frames)], "finishing": finishing and
+            sequence.metadata.get("finishing", {}), "candidates": [c.to_dict() for c in results],
         })
         timings["total"] = time.perf_counter() - start
         sequence.metadata["timings_s"] = {k: round(v, 4) for k, v in timings.items()}
         return GenerationResult(sequence=sequence, keyframes=all_keyframes,
-                                keyframe_object_poses=np.concatenate(all_poses), motion_source=source,
-                                seed=int(seed), timings_s=timings)
+                                keyframe_object_poses=all_poses[best.index], motion_source=source,
+                                seed=int(seed), timings_s=timings, candidates=results, report=best.report,
+                                raw_sequence=raw[best.index])
 
-    # -- stage 1 -------------------------------------------------------------
+    # -- stages 1 and 2, all candidates in one batch --------------------------
 
-    @torch.no_grad()
+    def _stages_1_2(self, text, mesh, geometry, text_emb, motions, num_frames, generator, sampler, callback,
+                    given_poses, timings):
+        count = len(motions)
+        surfaces = [BodySurface(offsets=m.rest_offsets.astype(np.float64)) for m in motions]
+        windows = self._window_starts(num_frames)
+        pieces = [[] for _ in range(count)]
+        poses_of = [[] for _ in range(count)]
+        all_keyframes: list[int] = []
+        previous = None
+        timings["keyframes"] = timings["diffusion"] = 0.0
+        keyframe_local = rep.keyframe_indices(rep.WINDOW_FRAMES, self.contactdm.config.num_keyframes)
+        for w, window_start in enumerate(windows):
+            batch = [_frames_of(m, window_start, rep.WINDOW_FRAMES) for m in motions]
+            t0 = time.perf_counter()
+            self._report(callback, "keyframes", w, len(windows))
+            if given_poses is not None:
+                k = len(keyframe_local)
+                poses = [np.asarray(given_poses, np.float64)[w * k:(w + 1) * k]] * count
+            else:
+                poses = [stage1.keyframe_object_poses(self.anchornet, window, keyframe_local, geometry, text_emb,
+                                                      surface) for window, surface in zip(batch, surfaces)]
+            timings["keyframes"] += time.perf_counter() - t0
+            t0 = time.perf_counter()
+            known = None
+            if previous is not None:
+                known = [p.sliced(p.num_frames - WINDOW_OVERLAP, p.num_frames) for p in previous]
+            results = stage2.densify_windows(
+                self.contactdm, self.contactdm_normalizer, batch, keyframe_local, poses, geometry, text_emb, surfaces,
+                generator=generator, sampler=sampler, schedule=self.schedule,
+                progress=lambda stage, i, total: self._report(callback, stage, i, total), known=known, text=text,
+                mesh=mesh)
+            timings["diffusion"] += time.perf_counter() - t0
+            keep_from = 0 if previous is None else WINDOW_OVERLAP
+            for b, result in enumerate(results):
+                pieces[b].append(result.sliced(keep_from, result.num_frames))
+                poses_of[b].append(poses[b])
+            all_keyframes.extend(int(window_start + k) for k in keyframe_local)
+            previous = results
+        raw = [_concatenate(p, num_frames) for p in pieces]
+        return raw, all_keyframes, [np.concatenate(p) for p in poses_of]
+
     def keyframe_object_poses(self, window: HOISequence, keyframes, geometry, text_emb, surface) -> np.ndarray:
-        """(K, 4, 4) world object poses at ``keyframes`` of ``window`` from AnchorNet."""
-        human_world, global_rot = surface.pose_frames(window, keyframes)
-        frames = [rep.CanonicalFrame.from_pelvis(window.root_pos[k].astype(np.float64), global_rot[i, 0])
-                  for i, k in enumerate(keyframes)]
-        human = np.stack([f.to_canonical_points(h) for f, h in zip(frames, human_world)])
-        hands = np.stack([f.to_canonical_points(window.joints[k_i, [skeleton.LEFT_HAND, skeleton.RIGHT_HAND]])
-                          for f, k_i in zip(frames, keyframes)])
-        k = len(keyframes)
-        out = self.anchornet(torch.as_tensor(human, dtype=torch.float32, device=self.device),
-                             geometry.keypoints[None].expand(k, -1, -1).to(self.device),
-                             text_emb.expand(k, -1), torch.as_tensor(hands, dtype=torch.float32, device=self.device))
-        poses = np.tile(np.eye(4), (k, 1, 1))
-        for i, frame in enumerate(frames):
-            poses[i, :3, :3] = frame.to_world_rotations(out["rotation"][i].double().cpu().numpy())
-            poses[i, :3, 3] = frame.to_world_points(out["translation"][i].double().cpu().numpy())
-        return poses
-
-    # -- stage 2 -------------------------------------------------------------
-
-    def _contactdm_window(self, window, keyframes, poses, geometry, text_emb, surface, generator, sampler,
-                          callback, known, *, text, mesh) -> HOISequence:
-        model, normalizer = self.contactdm, self.contactdm_normalizer
-        frame = rep.CanonicalFrame.of_sequence(window)
-        features = torch.as_tensor(rep.sequence_to_features(window, frame))
-        obj_rot_c = np.stack([frame.to_canonical_rotations(p[:3, :3]) for p in poses])
-        obj_pos_c = frame.to_canonical_points(poses[:, :3, 3])
-        features[keyframes, rep.OBJECT_POS] = torch.as_tensor(obj_pos_c, dtype=torch.float32)
-        features[keyframes, rep.OBJECT_ROT6D] = torch.as_tensor(rotations.matrix_to_rot6d(obj_rot_c),
-                                                                dtype=torch.float32)
-        kf = torch.as_tensor(keyframes, device=self.device)[None]
-        normalized = normalizer.normalize(features)  # its keyframe rows hold the stage-1 poses
-        cond_args = {"text_emb": text_emb, "bps": geometry.bps.reshape(1, -1).to(self.device)}
-        if model.config.contact_aware:
-            human = frame.to_canonical_points(surface.pose_frames(window, keyframes)[0])
-            ca = geometry.ca_points.double().numpy()
-            obj = np.einsum("kij,mj->kmi", obj_rot_c, ca) + obj_pos_c[:, None]
-            points = contact_point_set(torch.as_tensor(human, dtype=torch.float32),
-                                       torch.as_tensor(obj, dtype=torch.float32),
-                                       sampling=model.config.point_sampling, generator=generator)
-            cond_args.update(keyframes=kf, contact_points=points[None].to(self.device))
-        if model.config.keyframe_poses:
-            cond_args.update(keyframes=kf, keyframe_x0=normalized[None].to(self.device))
-        known_x0 = None
-        if known is not None:
-            known_x0 = normalizer.normalize(torch.as_tensor(rep.sequence_to_features(known, frame)))
-        keyframe_x0 = None
-        if sampler.keyframe_imputation:
-            keyframe_x0 = (torch.as_tensor(keyframes), normalized[keyframes])
-        x = self._sample(model, normalizer, cond_args, generator, sampler, callback, known_x0,
-                         geometry.ca_points, stage="diffusion", keyframe_x0=keyframe_x0)
-        return rep.features_to_sequence(normalizer.denormalize(x[0]), frame, fps=window.fps, text=text,
-                                        object_mesh=mesh, object_mesh_uri=mesh.source_uri,
-                                        object_mesh_sha256=mesh.sha256, rest_offsets=window.rest_offsets)
-
-    def _sample(self, model, normalizer, cond_args, generator, sampler, callback, known_x0, object_points, *, stage,
-                keyframe_x0=None):
-        with torch.no_grad():
-            cond = model.encode_conditions(**cond_args)
-
-        def denoise(x_t, t):
-            x0 = model(x_t, t, cond)
-            if keyframe_x0 is not None:
-                rows, values = keyframe_x0
-                x0[:, rows, : rep.OBJECT.stop] = values[:, : rep.OBJECT.stop].to(x0)
-            if known_x0 is not None:  # x0 replacement keeps the overlap equal to the previous window
-                x0[:, :WINDOW_OVERLAP] = known_x0.to(x0)
-            return x0
-
-        guidance = None
-        if sampler.guidance.enabled and model.config.contact_aware:
-            guidance = make_guidance_fn(normalizer, object_points.to(self.device), sampler.guidance)
-
-        def progress(i, total, t):
-            self._report(callback, stage if not guidance or i < total - sampler.guidance.last_steps else "guidance",
-                         i, total)
-
-        noise = torch.randn((1, model.config.window, rep.FEATURE_DIM), generator=generator).to(self.device)
-        try:
-            return sample(denoise, sampler.scheduler(self.schedule), None, x_T=noise, callback=progress,
-                          guidance_fn=guidance, guidance_last_steps=sampler.guidance.last_steps)
-        except SamplingCancelled as err:
-            raise GenerationCancelled(str(err)) from None
+        """(K, 4, 4) world object poses at ``keyframes`` of ``window`` (stage 1, AnchorNet)."""
+        return stage1.keyframe_object_poses(self.anchornet, window, keyframes, geometry, text_emb, surface)
 
     # -- motion sources ------------------------------------------------------
 
@@ -325,39 +300,43 @@ class GenHOIPipeline:
         mesh, _ = mesh.canonicalised()
         text = validate_text(text)
         generator = torch.Generator(device="cpu").manual_seed(int(seed))
-        seq = self._motion_from_source("prior", text, self.text_encoder.encode([text]).to(self.device),
-                                       self.geometry.get(mesh), num_frames, generator, sampler or SamplerOptions(),
-                                       None, start=start)
+        seq = self._motions_from_source("prior", self.text_encoder.encode([text]).to(self.device),
+                                        self.geometry.get(mesh), num_frames, generator, sampler or SamplerOptions(),
+                                        None, 1, start=start)[0]
         seq.text, seq.object_mesh, seq.object_mesh_sha256 = text, mesh, mesh.sha256
         return seq
 
-    def _motion_from_source(self, source, text, text_emb, geometry, num_frames, generator, sampler, callback,
-                            start: rep.CanonicalFrame | None = None):
+    def _motions_from_source(self, source, text_emb, geometry, num_frames, generator, sampler, callback, count,
+                             start: rep.CanonicalFrame | None = None) -> list[HOISequence]:
         if source == "retrieval":
             if self.motion_library is None:
                 raise OptionsError("no motion library is installed; pass a motion or use the prior")
-            return self.motion_library.retrieve(text_emb[0].cpu(), num_frames=num_frames)
+            return [self.motion_library.retrieve(text_emb[0].cpu(), num_frames=num_frames)] * count
         if self.prior is None:
             raise OptionsError("no motion prior is installed; pass a motion or use retrieval")
-        pieces, previous = [], None
+        pieces, previous = [[] for _ in range(count)], None
         prior_sampler = SamplerOptions(name=sampler.name, steps=sampler.steps, eta=sampler.eta,
                                        guidance=GuidanceConfig(enabled=False))
         first = start or rep.CanonicalFrame(yaw_rot=np.eye(3), offset=np.zeros(3))
+        normalizer = self.prior_normalizer
+        cond_args = {"text_emb": text_emb[:1].expand(count, -1),
+                     "bps": geometry.bps.reshape(1, -1).expand(count, -1).to(self.device)}
         for _ in self._window_starts(num_frames):
-            frame = first if previous is None else rep.CanonicalFrame.of_sequence(
-                previous, previous.num_frames - WINDOW_OVERLAP)
+            frames = [first] * count if previous is None else [
+                rep.CanonicalFrame.of_sequence(p, p.num_frames - WINDOW_OVERLAP) for p in previous]
             known_x0 = None
             if previous is not None:
-                tail = previous.sliced(previous.num_frames - WINDOW_OVERLAP, previous.num_frames)
-                known_x0 = self.prior_normalizer.normalize(torch.as_tensor(rep.sequence_to_features(tail, frame)))
-            cond_args = {"text_emb": text_emb, "bps": geometry.bps.reshape(1, -1).to(self.device)}
-            x = self._sample(self.prior, self.prior_normalizer, cond_args, generator, prior_sampler, callback,
-                             known_x0, geometry.ca_points, stage="motion_prior")
-            result = rep.features_to_sequence(self.prior_normalizer.denormalize(x[0]), frame,
-                                              joints_from_fk=True)
-            pieces.append(result.sliced(0 if previous is None else WINDOW_OVERLAP, result.num_frames))
-            previous = result
-        return _concatenate(pieces, num_frames)
+                known_x0 = torch.stack([normalizer.normalize(torch.as_tensor(rep.sequence_to_features(
+                    p.sliced(p.num_frames - WINDOW_OVERLAP, p.num_frames), f))) for p, f in zip(previous, frames)])
+            x = stage2.run_sampler(self.prior, cond_args, batch=count, generator=generator, sampler=prior_sampler,
+                                   schedule=self.schedule, known_x0=known_x0, stage="motion_prior",
+                                   progress=lambda stage, i, total: self._report(callback, stage, i, total))
+            features = normalizer.denormalize(x)
+            results = [rep.features_to_sequence(features[b], frames[b], joints_from_fk=True) for b in range(count)]
+            for b, result in enumerate(results):
+                pieces[b].append(result.sliced(0 if previous is None else WINDOW_OVERLAP, result.num_frames))
+            previous = results
+        return [_concatenate(p, num_frames) for p in pieces]
 
     @staticmethod
     def _window_starts(num_frames: int) -> list[int]:

@@ -77,13 +77,14 @@ def test_keyframe_imputation_puts_the_object_at_its_keyframe_poses(pipeline, box
     poses = np.tile(np.eye(4), (5, 1, 1))
     poses[:, :3, 3] = motion.root_pos[[20, 40, 60, 80, 100]] + [0.4, 0.0, 0.0]
     no_guidance = SamplerOptions(steps=6, guidance=GuidanceConfig(enabled=False))
+    # Stage 2's output (before the finishing stage re-derives the object from the contacts).
     pinned = pipeline.generate("lift the box", box, motion=motion, seed=2, sampler=no_guidance,
-                               keyframe_object_poses=poses).sequence
+                               keyframe_object_poses=poses, candidates=1).raw_sequence
     assert np.allclose(pinned.object_pos[[20, 40, 60, 80, 100]], poses[:, :3, 3], atol=1e-3)
     assert np.allclose(pinned.object_rot[[20, 40, 60, 80, 100]], np.eye(3), atol=1e-3)
-    free = pipeline.generate("lift the box", box, motion=motion, seed=2, keyframe_object_poses=poses,
+    free = pipeline.generate("lift the box", box, motion=motion, seed=2, keyframe_object_poses=poses, candidates=1,
                              sampler=SamplerOptions(steps=6, guidance=GuidanceConfig(enabled=False),
-                                                    keyframe_imputation=False)).sequence
+                                                    keyframe_imputation=False)).raw_sequence
     assert np.abs(free.object_pos[[20, 40, 60, 80, 100]] - poses[:, :3, 3]).max() > 0.05
 
 

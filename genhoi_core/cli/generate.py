@@ -13,6 +13,7 @@ from genhoi_core.errors import FileFormatError
 from genhoi_core.fileio import atomic_write_text, check_output_dir, sigterm_raises, staged_output_dir
 
 _OUTPUT_NAMES = frozenset({"sequence.npz", "session.mcap", "animation.gif", "summary.json"})  # what one run writes
+_MAX_CANDIDATES = 16  # = genhoi_core.pipeline.MAX_CANDIDATES (not imported here: --help stays light)
 _MAX_SEED = 2**63 - 1  # seeds are non-negative int64 (torch.Generator.manual_seed, numpy)
 
 
@@ -43,7 +44,13 @@ def add_parser(subparsers) -> None:
     parser.add_argument("--weights", metavar="DIR", help="weights directory (default: the shipped weights)")
     parser.add_argument("--device", default="cpu", help="torch device (default cpu)")
     parser.add_argument("--no-video", action="store_true", help="skip the GIF")
-    parser.add_argument("--no-sim", action="store_true", help="skip the MuJoCo plausibility check")
+    parser.add_argument("--candidates", type=_candidates, default=4, metavar="N",
+                        help="best-of-N: generate N candidates as one batch, check each in MuJoCo and keep the "
+                             "best (a plausible one first); 1-16, default 4")
+    parser.add_argument("--no-finishing", action="store_true",
+                        help="skip stage 3's contact-consistent finishing (the raw ContactDM output; for ablations)")
+    parser.add_argument("--no-sim", action="store_true",
+                        help="skip the MuJoCo check (then the first candidate is kept unchecked)")
     parser.set_defaults(func=run)
 
 
@@ -78,6 +85,16 @@ def _load_motion(path: str):
         from genhoi_core.data.loaders import load_amass
 
         return load_amass(path)
+
+
+def _candidates(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be an integer, got {text!r}") from None
+    if not 1 <= value <= _MAX_CANDIDATES:
+        raise argparse.ArgumentTypeError(f"must be in [1, {_MAX_CANDIDATES}], got {text}")
+    return value
 
 
 def _seed(text: str) -> int:
@@ -117,13 +134,15 @@ def run(args) -> int:
                              guidance=GuidanceConfig(enabled=not args.no_guidance))
     motion = _load_motion(args.motion) if args.motion else None
     # everything is written into a private staging folder that replaces --out in one step at the end
-    with sigterm_raises(), staged_output_dir(out) as stage:
+    with sigterm_raises("genhoi generate"), staged_output_dir(out) as stage:
         started = time.perf_counter()
         pipeline = GenHOIPipeline.from_pretrained(args.weights, device=str(device))
         load_s = time.perf_counter() - started
         progress = _StageProgress(tqdm)
         result = pipeline.generate(args.text, mesh, motion=motion, motion_source=args.motion_source,
-                                   num_frames=args.frames, seed=args.seed, sampler=sampler, callback=progress)
+                                   num_frames=args.frames, seed=args.seed, sampler=sampler, callback=progress,
+                                   candidates=args.candidates, finishing=not args.no_finishing,
+                                   verify_physics=not args.no_sim)
         progress.close()
         seq = result.sequence
         seq.object_mesh_uri = str(Path(args.object).resolve())
@@ -147,10 +166,10 @@ def run(args) -> int:
                    "keyframes": result.keyframes, "weights_load_s": round(load_s, 3),
                    "timings_s": {k: round(v, 3) for k, v in result.timings_s.items()},
                    "geometric_metrics": evaluate_sequence(seq), "files": paths}
-        if not args.no_sim:
-            from genhoi_core.simulation import check_plausibility
-
-            summary["plausibility"] = check_plausibility(seq).to_dict()
+        summary["finishing"] = not args.no_finishing
+        summary["candidates"] = [c.to_dict() for c in result.candidates]
+        if result.report is not None:  # the chosen candidate's check, run by the pipeline's verifier
+            summary["plausibility"] = result.report.to_dict()
         atomic_write_text(stage / "summary.json", json.dumps(summary, indent=2, default=float))
     _print_summary(summary)
     return 0
@@ -162,8 +181,10 @@ def _print_summary(summary: dict) -> None:
     for key, value in summary["geometric_metrics"].items():
         print(f"  {key:28s} {value:.4g}" if isinstance(value, float) else f"  {key:28s} {value}")
     report = summary.get("plausibility")
+    candidates = summary.get("candidates", [])
     if report:
-        print(f"MuJoCo plausibility: {report['verdict']}")
+        passed = sum(c["verdict"] == "plausible" for c in candidates)
+        print(f"MuJoCo plausibility: {report['verdict']} ({passed} of {len(candidates)} candidates plausible)")
         for reason in report.get("reasons", []):
             print(f"  - {reason}")
     for name, path in summary["files"].items():

@@ -1,0 +1,482 @@
+"""Stage 3a: the contact-consistent finishing stage.
+
+ContactDM's output is a good *plan* (who touches the object when, where the
+body goes, roughly where the object goes) but not a physically consistent one:
+objects drift while nobody touches them, hands hover near the object while the
+labels say "grasp", and the joint channels do not agree with the rotations.
+This stage turns the plan into one rigid-body story that every consumer gets:
+
+1. **One body.** Joints are the forward kinematics of root + local rotations
+   with the sequence's rest offsets (bone lengths constant by construction);
+   the body is lifted where a foot would sink into the floor.
+2. **Contact phases** come from the hand contact labels (hysteresis-free:
+   threshold, then gaps closed and blips removed).
+3. **Rest between contacts.** Outside the phases the object stands still on the
+   floor in a stable pose (the mesh's own upright pose if it is stable, else the
+   most probable stable pose of its convex hull), lowest point at z = 0.
+4. **Rigid grasp during contact.** At the start of a phase the grasp points are
+   fixed on the object's surface (on the object's sides along the body's
+   left/right axis for two hands, on the side facing the hand for one). The
+   object then moves rigidly with the holding hands' frame (their midpoint and
+   the body's heading) and, where the text asks for no lift, slides on the
+   floor. The arms are re-solved to the grasp points with the data generator's
+   two-bone IK, blended in and out over a short reach so no new seam appears.
+5. **Contact labels** are rewritten to the phases, the only frames where a hand
+   is placed on the surface.
+
+Lengths in metres, times in frames.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from genhoi_core import body, rotations, skeleton
+from genhoi_core.data import motion as M
+from genhoi_core.errors import GenHOIError
+from genhoi_core.geometry.grid_sdf import GridSDF
+from genhoi_core.sequence import HOISequence
+
+LABEL_THRESHOLD = 0.5  # a contact probability above this is a contact
+_HANDS = (skeleton.LEFT_HAND, skeleton.RIGHT_HAND)
+_SHOULDERS = (16, 17)
+_ELBOWS = (18, 19)
+_WRISTS = (20, 21)
+_FEET_PARTS = (body.part_index("left_foot"), body.part_index("right_foot"))
+_ARM_PARTS = tuple(tuple(body.part_index(f"{side}_{p}") for p in ("upper_arm", "forearm", "hand"))
+                   for side in ("left", "right"))
+_REST_LIFT = 0.001  # m; a resting object's lowest point sits this far above the floor (no initial contact impulse)
+_SUPPORT_BAND = 0.005  # m; hull vertices this close to the lowest point form the support polygon
+_STABILITY_MARGIN = 0.01  # m; the centre of mass must project this far inside the support polygon
+_CLEARANCE = 0.01  # m; a body part found inside the object is moved this far past its surface
+_CLEARANCE_ITERATIONS = 4  # body shifts + arm re-solves (each shift also moves the arms)
+_AXIS_SAMPLES = 7  # points along each capsule axis probed against the object's SDF
+
+
+class FinishingError(GenHOIError):
+    """The sequence cannot be finished (no object mesh, bad configuration)."""
+
+
+@dataclass(frozen=True)
+class FinishingConfig:
+    """How contact phases are read and how the grasp is placed. Lengths in m, times in frames."""
+
+    min_phase_frames: int = 8  # shorter contact runs are label noise
+    max_gap_frames: int = 6  # shorter breaks inside a contact run are closed
+    reach_frames: int = 10  # the arm blends from its own motion onto the grasp over this many frames
+    approach_offset: float = 0.06  # m; the hand comes in along the surface normal from this far
+    palm_offset: float = M.PALM_OFFSET  # m; hand joint distance from the grasped surface
+    lift_min_rise: float = 0.08  # m; a phase lifts the object when ContactDM raises it at least this much
+    # Grasp heights tried, as fractions of the object's height; the one whose arms stay out of the object wins.
+    grasp_height_fractions: tuple[float, ...] = (0.7, 0.5, 0.85)
+
+    def __post_init__(self):
+        for name in ("min_phase_frames", "max_gap_frames", "reach_frames"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or value < 0:
+                raise FinishingError(f"{name} must be an integer >= 0, got {value!r}")
+        if not self.grasp_height_fractions or not all(0.0 < f < 1.0 for f in self.grasp_height_fractions):
+            raise FinishingError(f"grasp_height_fractions must be fractions in (0, 1), got "
+                                 f"{self.grasp_height_fractions}")
+
+
+@dataclass
+class ContactPhase:
+    """Frames [start, stop) during which ``hands`` (0 left, 1 right) hold the object."""
+
+    start: int
+    stop: int
+    hands: tuple[int, ...]
+    lifts: bool = False
+    grasp_local: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))  # (H, 3) object frame
+    normal_local: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))  # (H, 3) outward normals
+
+    def to_dict(self) -> dict:
+        return {"start": self.start, "stop": self.stop, "hands": list(self.hands), "lifts": self.lifts}
+
+
+# ----------------------------------------------------------------------------- phases
+
+def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
+    padded = np.concatenate([[False], np.asarray(mask, bool), [False]])
+    edges = np.flatnonzero(np.diff(padded.astype(np.int8)))
+    return [(int(a), int(b)) for a, b in zip(edges[::2], edges[1::2])]
+
+
+def clean_mask(mask: np.ndarray, *, max_gap: int, min_run: int) -> np.ndarray:
+    """Close gaps shorter than ``max_gap`` frames, then drop runs shorter than ``min_run``."""
+    out = np.asarray(mask, bool).copy()
+    runs = _runs(out)
+    for (_, stop), (start, _) in zip(runs[:-1], runs[1:]):
+        if start - stop < max_gap:
+            out[stop:start] = True
+    for start, stop in _runs(out):
+        if stop - start < min_run:
+            out[start:stop] = False
+    return out
+
+
+def contact_phases(contacts: np.ndarray, config: FinishingConfig) -> list[ContactPhase]:
+    """Hand-contact phases from (T, 4) contact probabilities."""
+    labels = np.asarray(contacts)[:, :2] > LABEL_THRESHOLD
+    any_hand = clean_mask(labels.any(axis=1), max_gap=config.max_gap_frames, min_run=config.min_phase_frames)
+    phases = []
+    for start, stop in _runs(any_hand):
+        share = labels[start:stop].mean(axis=0)
+        hands = tuple(int(k) for k in np.flatnonzero(share >= 0.5)) or (int(np.argmax(share)),)
+        phases.append(ContactPhase(start=start, stop=stop, hands=hands))
+    return phases
+
+
+# ----------------------------------------------------------------------------- object rest pose
+
+@dataclass(frozen=True)
+class RestGeometry:
+    """How the object stands on the floor: a fixed tilt and the height of its origin."""
+
+    tilt: np.ndarray  # (3, 3) canonical -> upright-on-floor rotation (yaw added per use)
+    origin_height: float  # m; object origin z when standing on the floor
+    half_height: float  # m; half the object's height in that pose
+
+
+def _is_stable(vertices: np.ndarray) -> bool:
+    low = vertices[:, 2].min()
+    support = vertices[vertices[:, 2] <= low + _SUPPORT_BAND, :2]
+    if len(support) < 3:
+        return False
+    try:
+        from scipy.spatial import ConvexHull, QhullError
+
+        hull = ConvexHull(support)
+    except (ImportError, ValueError, QhullError):
+        return False
+    # Inside every edge's half-plane by the margin (equations: n . x + c <= 0 inside).
+    centre = np.zeros(2)  # canonical meshes have their centre of mass at the origin
+    return bool((hull.equations[:, :2] @ centre + hull.equations[:, 2] <= -_STABILITY_MARGIN).all())
+
+
+def rest_geometry(mesh) -> RestGeometry:
+    """The object's resting tilt: its own upright pose when stable, else the likeliest stable pose."""
+    import trimesh
+
+    hull = mesh.to_trimesh().convex_hull
+    vertices = np.asarray(hull.vertices, np.float64)
+    tilt = np.eye(3)
+    if not _is_stable(vertices):
+        try:
+            transforms, probabilities = trimesh.poses.compute_stable_poses(hull, n_samples=1)
+            if len(transforms):
+                tilt = np.asarray(transforms[int(np.argmax(probabilities))], np.float64)[:3, :3]
+        except (ValueError, IndexError, np.linalg.LinAlgError):
+            pass
+    z = vertices @ tilt[2]
+    return RestGeometry(tilt=tilt, origin_height=float(-z.min() + _REST_LIFT), half_height=float((z.max() - z.min()) / 2))
+
+
+def _yaw_of(rot: np.ndarray) -> np.ndarray:
+    """Heading (rad) of the x axis of (..., 3, 3) rotations."""
+    return np.arctan2(rot[..., 1, 0], rot[..., 0, 0])
+
+
+def _yaw_of_object(rot: np.ndarray, tilt: np.ndarray) -> float:
+    """Heading of an object rotation relative to the rest tilt (its upright part removed)."""
+    return float(_yaw_of(rot @ tilt.T))
+
+
+# ----------------------------------------------------------------------------- grasp points
+
+def _surface_along(tmesh, origin: np.ndarray, direction: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+    """Outermost surface point (and its outward normal) on the ray origin + s * direction, s > 0."""
+    locations, _, faces = tmesh.ray.intersects_location(origin[None], direction[None], multiple_hits=True)
+    if len(locations) == 0:
+        return None
+    far = int(np.argmax((locations - origin) @ direction))
+    normal = np.asarray(tmesh.face_normals[faces[far]], np.float64)
+    if normal @ direction < 0:
+        normal = -normal
+    return np.asarray(locations[far], np.float64), normal
+
+
+def grasp_points(tmesh, directions_local: np.ndarray, origin: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Surface points and outward normals (object frame) hit by rays from ``origin`` along each direction."""
+    points, normals = [], []
+    for direction in directions_local:
+        hit = _surface_along(tmesh, origin, direction)
+        if hit is None:  # ray missed (open mesh): fall back to the closest surface point
+            closest, _, tri = tmesh.nearest.on_surface((origin + 0.5 * direction)[None])
+            hit = np.asarray(closest[0]), np.asarray(tmesh.face_normals[tri[0]])
+        points.append(hit[0])
+        normals.append(hit[1])
+    return np.array(points), np.array(normals)
+
+
+# ----------------------------------------------------------------------------- body
+
+def _pose(root: np.ndarray, local_rot: np.ndarray, offsets: np.ndarray):
+    joints, global_rot = skeleton.forward_kinematics(root, local_rot, offsets)
+    return np.asarray(joints, np.float64), np.asarray(global_rot, np.float64)
+
+
+def _foot_bottoms(joints: np.ndarray, global_rot: np.ndarray, offsets: np.ndarray) -> np.ndarray:
+    """(T,) lowest point of the two foot capsules (m)."""
+    rest = skeleton.rest_joints(offsets)
+    ends = body.capsule_endpoints_rest(offsets)
+    drivers = body.part_drivers()
+    radii = body.capsule_radii()
+    lows = []
+    for p in _FEET_PARTS:
+        local = ends[p] - rest[drivers[p]]
+        posed = joints[:, drivers[p], None] + np.einsum("tij,ej->tei", global_rot[:, drivers[p]], local)
+        lows.append(posed[..., 2].min(axis=1) - radii[p])
+    return np.min(lows, axis=0)
+
+
+def _capsule_axes(joints: np.ndarray, local_rot: np.ndarray, offsets: np.ndarray) -> np.ndarray:
+    """(T, P, S, 3) points along every body capsule's axis."""
+    _, global_rot = _pose(joints[:, 0], local_rot, offsets)
+    rest = skeleton.rest_joints(offsets)
+    ends = body.capsule_endpoints_rest(offsets)
+    drivers = body.part_drivers()
+    local = ends - rest[drivers][:, None]  # (P, 2, 3)
+    posed = joints[:, drivers, None] + np.einsum("tpij,pej->tpei", global_rot[:, drivers], local)
+    u = np.linspace(0.0, 1.0, _AXIS_SAMPLES)[None, None, :, None]
+    return posed[:, :, :1] + u * (posed[:, :, 1:] - posed[:, :, :1])
+
+
+def _body_depth(sdf: GridSDF, joints, local_rot, offsets, obj_pos, obj_rot, hand_weight) -> np.ndarray:
+    """(T,) deepest body capsule inside the object (m, <= 0 when clear); holding hands excluded."""
+    axes = _capsule_axes(joints, local_rot, offsets)
+    in_object = np.einsum("tji,tpsj->tpsi", obj_rot, axes - obj_pos[:, None, None])
+    depth = body.capsule_radii()[None, :, None] - sdf(in_object)  # (T, P, S)
+    depth = depth.max(axis=2)
+    for k, parts in enumerate(_ARM_PARTS):  # a holding arm follows its grasp, moving the body cannot clear it
+        depth[:, list(parts)] = np.where(hand_weight[:, k, None] > 0, -1.0, depth[:, list(parts)])
+    return depth.max(axis=1)
+
+
+def _smooth_max(values: np.ndarray, window: int) -> np.ndarray:
+    """A smooth upper envelope: moving maximum then moving average over ``window`` frames."""
+    return -M.erode_blur(-values, window)
+
+
+def solve_arms(limbs: M.Limbs, joints: np.ndarray, global_rot: np.ndarray, root: np.ndarray,
+               hand_target: np.ndarray, hand_rot: np.ndarray, weight: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Re-solve both arms so the hand joints reach ``hand_target`` where ``weight`` (T, 2) is 1.
+
+    Between 0 and 1 the wrist goal and rotation blend from the arm's own motion.
+    Returns the new (T, 22, 3, 3) local rotations and (T, 24, 3) joints.
+    """
+    G = global_rot.copy()
+    fwd = G[:, 0, :, 0] * np.array([1.0, 1.0, 0.0])
+    fwd = M.normalize(fwd + np.array([1e-9, 0.0, 0.0]))
+    left = np.cross(np.array([0.0, 0.0, 1.0]), fwd)
+    shoulder = joints[:, list(_SHOULDERS)]
+    own_wrist = joints[:, list(_WRISTS)]
+    own_rot = G[:, list(_WRISTS)]
+    goal_wrist = M.wrist_from_hand(limbs, hand_target, hand_rot)
+    w = np.asarray(weight, np.float64)
+    wrist = own_wrist + (goal_wrist - own_wrist) * w[..., None]
+    rot = rotations.slerp_matrix(own_rot, hand_rot, w)
+    side = np.array([1.0, -1.0])
+    pole = M.normalize(-0.35 * fwd[:, None] + 0.6 * side[None, :, None] * left[:, None] + np.array([0, 0, -0.75]))
+    elbow, wr, hinge, _ = M.two_bone_ik(shoulder, wrist, limbs.upper_arm, limbs.forearm, pole, M.ARM_REACH)
+    o = limbs.offsets
+    active = w > 0
+    for s, rest_hinge in ((0, np.array([0, 0, -1.0])), (1, np.array([0, 0, 1.0]))):
+        rows = active[:, s]
+        if not rows.any():
+            continue
+        G[rows, _SHOULDERS[s]] = M.align(o[_ELBOWS[s]], rest_hinge, elbow[rows, s] - shoulder[rows, s], hinge[rows, s])
+        G[rows, _ELBOWS[s]] = M.align(o[_WRISTS[s]], rest_hinge, wr[rows, s] - elbow[rows, s], hinge[rows, s])
+        G[rows, _WRISTS[s]] = rot[rows, s]
+    local = skeleton.global_to_local_rotations(G)
+    new_joints, _ = _pose(root, local, o)
+    return local, new_joints
+
+
+def _arm_targets(limbs, joints, s, e, T, hands, grasp_local, normal_local, obj_pos, obj_yaw, tilt, config):
+    """Hand-joint targets, wrist rotations and blend weights of one phase's grasp.
+
+    Returns (frames (n,), targets (n, H, 3), rotations (n, H, 3, 3), weights (n,)):
+    weight 1 inside [s, e), easing in over ``reach_frames`` before and out after,
+    while the hand comes in along the surface normal from ``approach_offset``.
+    The wrist rotation is fixed in the object frame (fingers along the arm at
+    the grasp, palm on the surface), so the grasp is rigid in six degrees of freedom.
+    """
+    reach = max(config.reach_frames, 1)
+    idx = np.arange(max(0, s - config.reach_frames), min(T, e + config.reach_frames))
+    w = np.clip(np.minimum((idx - (s - config.reach_frames)) / reach, ((e - 1 + config.reach_frames) - idx) / reach),
+                0.0, 1.0)
+    w = M.smoothstep(w)
+    w[(idx >= s) & (idx < e)] = 1.0
+    clamp = np.clip(idx, s, e - 1)
+    rot_c = np.einsum("tij,jk->tik", _rz(obj_yaw[clamp]), tilt)
+    rot_s = _rz(obj_yaw[s]) @ tilt
+    targets, rots = [], []
+    for j, k in enumerate(hands):
+        g_world = obj_pos[clamp] + rot_c @ grasp_local[j]
+        n_world = rot_c @ normal_local[j]
+        away = config.approach_offset * (1.0 - w)
+        targets.append(g_world + n_world * (config.palm_offset + away)[:, None])
+        n_s = rot_s @ normal_local[j]
+        arm = M.normalize(obj_pos[s] + rot_s @ grasp_local[j] - joints[s, _SHOULDERS[k]])
+        finger = M.normalize(arm - (arm @ n_s) * n_s)
+        grip = M.hand_rotation(limbs, np.stack([finger, finger])[None], np.stack([n_s, n_s])[None])[0, k]
+        rots.append(np.einsum("tij,jk->tik", rot_c, rot_s.T @ grip))
+    return idx, np.stack(targets, 1), np.stack(rots, 1), w
+
+
+def _arm_depth(sdf, limbs, joints, global_rot, root, local_rot, offsets, hand_target, hand_rot, weight, targets,
+               hands, obj_pos, obj_yaw, tilt) -> float:
+    """Deepest arm capsule (m) inside the object over a phase's frames, with the arms on ``targets``."""
+    idx, target, rot, w = targets
+    ht, hr, wt = hand_target[idx].copy(), hand_rot[idx].copy(), weight[idx].copy()
+    for j, k in enumerate(hands):
+        ht[:, k], hr[:, k], wt[:, k] = target[:, j], rot[:, j], np.maximum(wt[:, k], w)
+    local, posed = solve_arms(limbs, joints[idx], global_rot[idx], root[idx], ht, hr, wt)
+    axes = _capsule_axes(posed, local, offsets)
+    held = np.clip(idx, idx[w >= 1].min(), idx[w >= 1].max())  # the object rests at the phase's ends
+    obj_rot = np.einsum("tij,jk->tik", _rz(obj_yaw[held]), tilt)
+    in_object = np.einsum("tji,tpsj->tpsi", obj_rot, axes - obj_pos[held, None, None])
+    depth = body.capsule_radii()[None, :, None] - sdf(in_object)
+    parts = [p for k in hands for p in _ARM_PARTS[k]]
+    return float(depth[:, parts].max())
+
+
+# ----------------------------------------------------------------------------- the stage
+
+def _rz(angle: np.ndarray) -> np.ndarray:
+    return M.rot_z(np.asarray(angle, np.float64))
+
+
+def finish(seq: HOISequence, mesh=None, *, config: FinishingConfig | None = None) -> HOISequence:
+    """The finished, contact-consistent version of ``seq`` (see the module docstring)."""
+    config = config or FinishingConfig()
+    mesh = mesh if mesh is not None else seq.object_mesh
+    if mesh is None:
+        raise FinishingError("finishing needs the object mesh (sequence.object_mesh is None)")
+    T = seq.num_frames
+    offsets = np.asarray(seq.rest_offsets, np.float64)
+    limbs = M.Limbs.from_offsets(offsets)
+    local_rot = rotations.rot6d_to_matrix(np.asarray(seq.local_rot6d, np.float64))
+    root = np.asarray(seq.root_pos, np.float64).copy()
+
+    # 1. One body, feet above the floor.
+    joints, global_rot = _pose(root, local_rot, offsets)
+    sink = np.maximum(0.0, -_foot_bottoms(joints, global_rot, offsets))
+    root[:, 2] += _smooth_max(sink, 9)
+    joints, global_rot = _pose(root, local_rot, offsets)
+
+    # 2.-3. Phases and the resting pose.
+    rest = rest_geometry(mesh)
+    tmesh = mesh.to_trimesh()
+    sdf = GridSDF.of_mesh(mesh)
+    phases = contact_phases(seq.contacts, config)
+    net_pos = np.asarray(seq.object_pos, np.float64)
+    net_rot = np.asarray(seq.object_rot, np.float64)
+    heading = _yaw_of(global_rot[:, 0])
+    obj_pos = np.full((T, 3), np.nan)  # every frame is set below; NaN makes a missed one loud
+    obj_yaw = np.full(T, np.nan)
+    hands_now = joints[:, list(_HANDS)]
+    hand_target = hands_now.copy()
+    hand_rot = global_rot[:, list(_WRISTS)].copy()
+    weight = np.zeros((T, 2))
+    labels = np.zeros((T, 2))
+    upright_z = rest.origin_height
+
+    if not phases:
+        obj_pos[:] = [net_pos[0, 0], net_pos[0, 1], upright_z]
+        obj_yaw[:] = _yaw_of_object(net_rot[0], rest.tilt)
+    cursor = 0
+    for i, phase in enumerate(phases):
+        s, e = phase.start, phase.stop
+        hands = list(phase.hands)
+        origin = hands_now[:, hands].mean(axis=1)  # (T, 3) the holding hands' frame origin
+        if i == 0:  # the object waits where the first grasp will find it, on the floor
+            yaw0 = _yaw_of_object(net_rot[s], rest.tilt)
+            if len(hands) == 2:
+                xy = origin[s, :2]
+            else:  # one hand touches the side of the object facing it
+                toward = M.normalize(np.r_[origin[s, :2] - root[s, :2], 0.0])
+                extent = np.abs(tmesh.vertices @ (_rz(yaw0) @ rest.tilt).T @ toward).max()
+                xy = origin[s, :2] + toward[:2] * (extent + config.palm_offset)
+            start_pos = np.array([xy[0], xy[1], upright_z])
+        else:
+            start_pos, yaw0 = obj_pos[cursor - 1].copy(), float(obj_yaw[cursor - 1])  # where the last phase left it
+        obj_pos[cursor:s] = start_pos
+        obj_yaw[cursor:s] = yaw0
+
+        # Object motion: rigid with the hands' frame (origin + heading), from the grasp at s.
+        rel = _rz(-heading[s]) @ (start_pos - origin[s])
+        follow = origin[s:e] + np.einsum("tij,j->ti", _rz(heading[s:e]), rel)
+        yaw_t = yaw0 + (heading[s:e] - heading[s])
+        rise = net_pos[s:e, 2].max() - net_pos[s, 2]
+        phase.lifts = bool(rise >= config.lift_min_rise)
+        if phase.lifts:
+            z = follow[:, 2]
+            if e < T:  # it is put down again: end on the floor, correction spread over the phase
+                u = M.smoothstep(np.linspace(0.0, 1.0, e - s))
+                z = z + (upright_z - z[-1]) * u
+            follow[:, 2] = np.maximum(z, upright_z)
+        else:
+            follow[:, 2] = upright_z
+        obj_pos[s:e], obj_yaw[s:e] = follow, yaw_t
+        cursor = e
+
+        # Grasp points fixed in the object frame for the whole phase: of the candidate heights, the one
+        # whose arms stay farthest out of the object.
+        obj_rot_s = _rz(yaw0) @ rest.tilt
+        if len(hands) == 2:
+            lateral_world = _rz(heading[s]) @ np.array([0.0, 1.0, 0.0])
+            dirs_world = np.stack([lateral_world, -lateral_world])
+        else:
+            dirs_world = M.normalize(np.r_[origin[s, :2] - start_pos[:2], 0.0])[None]
+        dirs_local = dirs_world @ obj_rot_s  # world -> object frame (R^T d)
+        up_local = obj_rot_s.T @ np.array([0.0, 0.0, 1.0])
+        best = None
+        for fraction in config.grasp_height_fractions:
+            height = (fraction - 0.5) * 2.0 * rest.half_height  # above the origin, world up
+            grasp_local, normal_local = grasp_points(tmesh, dirs_local, up_local * height)
+            targets = _arm_targets(limbs, joints, s, e, T, hands, grasp_local, normal_local, obj_pos, obj_yaw,
+                                   rest.tilt, config)
+            depth = _arm_depth(sdf, limbs, joints, global_rot, root, local_rot, offsets, hand_target, hand_rot,
+                               weight, targets, hands, obj_pos, obj_yaw, rest.tilt)
+            if best is None or depth < best[0] - 1e-4:
+                best = (depth, grasp_local, normal_local, targets)
+        _, phase.grasp_local, phase.normal_local, (idx, target, rot, w) = best
+        for j, k in enumerate(hands):
+            hand_target[idx, k] = target[:, j]
+            hand_rot[idx, k] = rot[:, j]
+            weight[idx, k] = np.maximum(weight[idx, k], w)
+            labels[s:e, k] = 1.0
+    if phases:
+        obj_pos[cursor:] = obj_pos[cursor - 1]
+        obj_pos[cursor:, 2] = upright_z
+        obj_yaw[cursor:] = obj_yaw[cursor - 1]
+
+    # 4. Arms onto the grasps; the body steps back wherever it would be inside the object.
+    obj_rot = np.einsum("tij,jk->tik", _rz(obj_yaw), rest.tilt)
+    own_rot = local_rot
+    for _ in range(_CLEARANCE_ITERATIONS):
+        joints, global_rot = _pose(root, own_rot, offsets)
+        local_rot, joints = solve_arms(limbs, joints, global_rot, root, hand_target, hand_rot, weight)
+        depth = _body_depth(sdf, joints, local_rot, offsets, obj_pos, obj_rot, weight)
+        if depth.max() <= 0.0:
+            break
+        away = (root - obj_pos) * np.array([1.0, 1.0, 0.0])
+        away = M.normalize(away + np.array([1e-9, 0.0, 0.0]))
+        need = _smooth_max(np.where(depth > 0, depth + _CLEARANCE, 0.0), 2 * config.reach_frames + 1)
+        root = root + away * need[:, None]
+    else:
+        joints, global_rot = _pose(root, own_rot, offsets)
+        local_rot, joints = solve_arms(limbs, joints, global_rot, root, hand_target, hand_rot, weight)
+    contacts = np.asarray(seq.contacts, np.float64).copy()
+    contacts[:, :2] = labels
+    metadata = dict(seq.metadata)
+    metadata["finishing"] = {"phases": [p.to_dict() for p in phases]}
+    return HOISequence.from_local_rotations(
+        root_pos=root, local_rot=local_rot, object_pos=obj_pos, object_rot=obj_rot, contacts=contacts,
+        rest_offsets=offsets, fps=seq.fps, text=seq.text, object_mesh=seq.object_mesh,
+        object_mesh_uri=seq.object_mesh_uri, object_mesh_sha256=seq.object_mesh_sha256, metadata=metadata)

@@ -1,0 +1,149 @@
+"""Stage 2 keyframe binding, stage 3 finishing and best-of-N: the properties each one promises.
+
+The finishing tests start from a ground-truth generator sequence spoiled the
+way ContactDM output is spoiled (object drifting while untouched, jumping at
+keyframes, joints that are not the FK of the rotations), so every property
+below is false on the input and must be true on the output.
+"""
+
+import numpy as np
+import pytest
+import torch
+
+from genhoi_core import rotations, skeleton
+from genhoi_core.data.generator import generate_sequence
+from genhoi_core.sequence import HOISequence
+from genhoi_core.simulation import check_plausibility
+from genhoi_core.stages import verify
+from genhoi_core.stages.densify import bind_keyframes, keyframe_weights
+from genhoi_core.stages.finishing import FinishingConfig, clean_mask, contact_phases, finish
+
+KEYFRAMES = [20, 40, 60, 80, 100]
+
+
+def seam_frames(positions: np.ndarray) -> np.ndarray:
+    """Frames whose displacement exceeds 3x the median of its 4 neighbours' displacements + 1 cm (issue 13)."""
+    step = np.linalg.norm(np.diff(positions, axis=0), axis=1)
+    bad = []
+    for t in range(len(step)):
+        neighbours = np.concatenate([step[max(0, t - 2):t], step[t + 1:t + 3]])
+        if len(neighbours) and step[t] > 3.0 * np.median(neighbours) + 0.01:
+            bad.append(t)
+    return np.array(bad, int)
+
+
+def bone_lengths(joints: np.ndarray) -> np.ndarray:
+    parents = np.array(skeleton.PARENTS[1:])
+    return np.linalg.norm(joints[:, 1:] - joints[:, parents], axis=-1)
+
+
+@pytest.fixture(scope="module")
+def ground_truth() -> HOISequence:
+    return generate_sequence(3, interaction="lift_carry", split="seen")
+
+
+@pytest.fixture(scope="module")
+def spoiled(ground_truth) -> HOISequence:
+    """ContactDM-like damage: noisy joints, object drift while untouched, jumps at the keyframes."""
+    rng = np.random.default_rng(0)
+    seq = ground_truth
+    joints = seq.joints + rng.normal(0.0, 0.02, seq.joints.shape)
+    object_pos = seq.object_pos + np.linspace(0.0, 0.3, seq.num_frames)[:, None] * [1.0, 0.5, 0.0]
+    object_pos[KEYFRAMES] += [0.12, -0.08, 0.05]
+    return HOISequence(joints=joints, local_rot6d=seq.local_rot6d, root_pos=seq.root_pos, object_pos=object_pos,
+                       object_rot=seq.object_rot, contacts=seq.contacts, fps=seq.fps, text=seq.text,
+                       object_mesh=seq.object_mesh, rest_offsets=seq.rest_offsets)
+
+
+@pytest.fixture(scope="module")
+def finished(spoiled) -> HOISequence:
+    return finish(spoiled)
+
+
+def test_the_spoiled_input_breaks_every_property(spoiled):
+    assert np.ptp(bone_lengths(spoiled.joints), axis=0).max() > 0.02
+    assert len(seam_frames(spoiled.object_pos)) >= 5
+    assert not check_plausibility(spoiled).plausible
+
+
+def test_finished_body_is_the_fk_of_its_rotations(finished):
+    lengths = bone_lengths(finished.joints)
+    assert np.ptp(lengths, axis=0).max() < 1e-3  # metres: constant to 1 mm
+    fk, _ = skeleton.forward_kinematics(finished.root_pos.astype(np.float64),
+                                        rotations.rot6d_to_matrix(finished.local_rot6d.astype(np.float64)),
+                                        finished.rest_offsets.astype(np.float64))
+    assert np.abs(fk - finished.joints).max() < 1e-3
+
+
+def test_finished_object_has_no_seams_and_rests_between_contacts(finished):
+    assert len(seam_frames(finished.object_pos)) == 0
+    phases = finished.metadata["finishing"]["phases"]
+    assert phases and phases[0]["hands"] == [0, 1]
+    held = np.zeros(finished.num_frames, bool)
+    for phase in phases:
+        held[phase["start"]:phase["stop"]] = True
+    free = np.flatnonzero(~held)
+    lowest = finished.object_points_world(finished.object_mesh.vertices)[..., 2].min(axis=1)
+    # Still and on the floor whenever no hand holds it (up to the 1 mm resting lift).
+    for start, stop in [(free[0], phases[0]["start"]), (phases[-1]["stop"], free[-1] + 1)]:
+        if stop - start > 1:
+            assert np.ptp(finished.object_pos[start:stop], axis=0).max() < 1e-6
+            assert np.abs(lowest[start:stop]).max() < 2e-3
+
+
+def test_grasp_is_rigid_in_the_object_frame_during_each_phase(finished):
+    for phase in finished.metadata["finishing"]["phases"]:
+        frames = slice(phase["start"], phase["stop"])
+        hands = finished.joints[frames][:, [skeleton.LEFT_HAND, skeleton.RIGHT_HAND]]
+        local = np.einsum("tji,tkj->tki", finished.object_rot[frames], hands - finished.object_pos[frames, None])
+        for k in phase["hands"]:
+            assert np.ptp(local[:, k], axis=0).max() < 2e-3  # metres
+        labels = finished.contacts[frames, :2] > 0.5
+        assert labels[:, phase["hands"]].all()
+
+
+def test_finished_sequence_is_plausible_and_still_lifts(ground_truth, finished):
+    report = check_plausibility(finished)
+    assert report.plausible, report.reasons
+    assert finished.object_pos[:, 2].max() - finished.object_pos[0, 2] > 0.15  # the lift survives
+
+
+def test_contact_phases_close_gaps_and_drop_blips():
+    mask = np.zeros(60, bool)
+    mask[10:30] = True
+    mask[33:40] = True  # 3-frame gap: closed
+    mask[50:53] = True  # 3-frame blip: dropped
+    cleaned = clean_mask(mask, max_gap=6, min_run=8)
+    assert cleaned[10:40].all() and not cleaned[40:].any() and not cleaned[:10].any()
+    contacts = np.zeros((60, 4))
+    contacts[10:40, 1] = 0.9
+    phases = contact_phases(contacts, FinishingConfig())
+    assert [(p.start, p.stop, p.hands) for p in phases] == [(10, 40, (1,))]
+
+
+def test_keyframe_binding_is_exact_at_keyframes_and_moves_the_neighbours():
+    weights = torch.as_tensor(keyframe_weights(120, KEYFRAMES), dtype=torch.float32)
+    assert weights.shape == (120, 5)
+    assert torch.allclose(weights[KEYFRAMES], torch.eye(5))
+    x0 = torch.zeros(1, 120, 217)
+    values = torch.ones(1, 5, 213) * torch.tensor([1.0, 2.0, 3.0, 2.0, 1.0])[None, :, None]
+    bound = bind_keyframes(x0, weights, torch.as_tensor(KEYFRAMES), values)
+    assert torch.allclose(bound[0, KEYFRAMES, 0], torch.tensor([1.0, 2.0, 3.0, 2.0, 1.0]))
+    assert torch.isclose(bound[0, 30, 0], torch.tensor(1.5))  # halfway between keyframes 20 and 40
+    assert bound[0, 0, 0] == 0 and torch.isclose(bound[0, 119, 0], torch.tensor(0.05))  # tapers to 0 over 20 frames
+    assert (bound[0, :, 213:] == 0).all()  # contact channels are not bound
+    assert len(seam_frames(bound[0, :, :3].numpy())) == 0
+
+
+def test_best_of_n_picks_the_plausible_candidate(ground_truth, spoiled):
+    good = check_plausibility(ground_truth)
+    assert good.plausible, good.reasons
+    candidates = verify.verify_candidates([spoiled, ground_truth, spoiled])
+    best = verify.choose(candidates)
+    assert best.index == 1 and best.chosen and best.report.plausible
+    assert [c.chosen for c in candidates] == [False, True, False]
+    assert [c.to_dict()["verdict"] for c in candidates] == ["implausible", "plausible", "implausible"]
+    assert candidates[0].to_dict()["reasons"]  # the losers say why
+    # With no plausible candidate, the lowest score wins and the result says it is implausible.
+    only_bad = verify.verify_candidates([spoiled, spoiled])
+    assert not verify.choose(only_bad).report.plausible
