@@ -74,3 +74,23 @@ def test_picture_shows_a_shaded_body_and_the_contact(tmp_path):
     seq.contacts[:, 0] = 1.0
     touching = iio.imread(render_keyframes_png(seq, tmp_path / "touch.png", frames=(10,), size_px=(300, 300)))
     assert _pixels_near(touching, (0.9, 0.1, 0.1), tol=150) > 15
+
+
+def test_mujoco_render_tints_the_touching_hand(tmp_path):
+    import imageio.v3 as iio
+
+    from genhoi_core.simulation import render as sim_render
+
+    try:
+        sim_render._gl_context(16, 16)[0].free()
+    except RuntimeError as err:
+        pytest.skip(f"no OpenGL context for MuJoCo here ({err}); the matplotlib path is tested above")
+    seq = make_sequence(6)
+    seq.contacts[:] = 0.0
+    sim_render.render_video(seq, tmp_path / "p.gif", max_frames=2, backend="mujoco")
+    plain = iio.imread(tmp_path / "p.gif", index=0)
+    seq.contacts[:, 1] = 1.0
+    sim_render.render_video(seq, tmp_path / "t.gif", max_frames=2, backend="mujoco")
+    touching = iio.imread(tmp_path / "t.gif", index=0)
+    red = (0.95, 0.10, 0.10)
+    assert _pixels_near(touching, red, tol=120) > _pixels_near(plain, red, tol=120) + 10

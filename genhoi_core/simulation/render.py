@@ -7,7 +7,9 @@ trajectory -- and writes ``.gif`` (imageio + Pillow) or ``.mp4`` (needs the
 
 Backends, first that works: MuJoCo offscreen rendering with an EGL context, then
 OSMesa (or only the one named by ``$MUJOCO_GL``); without OpenGL,
-the matplotlib renderer of genhoi_core.export.render (skeleton and object mesh).
+the matplotlib renderer of genhoi_core.export.render (the same capsule body and
+object mesh). Both tint the hands and feet with the contact probability
+(:func:`genhoi_core.export.ros_layout.capsule_colors`).
 """
 
 from __future__ import annotations
@@ -20,7 +22,9 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
+from genhoi_core import body
 from genhoi_core.errors import GenHOIError
+from genhoi_core.export import ros_layout
 from genhoi_core.simulation import model as sim_model
 from genhoi_core.rotations import matrix_to_quat_xyzw, quat_xyzw_to_wxyz
 
@@ -80,8 +84,11 @@ def _mujoco_frames(seq, sim, object_pos, object_quat, indices, width, height) ->
         cam.distance, cam.azimuth, cam.elevation = 3.2, 160.0, -15.0
         viewport = mujoco.MjrRect(0, 0, width, height)
         positions, _, quats = sim_model.human_pose_arrays(seq)
+        # Capsule colours with the contact tint of the GIF and the RViz markers (the model is a private copy).
+        geoms = np.array([mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, part.name) for part in body.BODY_PARTS])
         frames = []
         for t in indices:
+            m.geom_rgba[geoms] = ros_layout.capsule_colors(seq.contacts[t])
             sim.set_human(positions[t], quats[t])
             sim.set_object(object_pos[t], object_quat[t])
             mujoco.mj_kinematics(m, d)
