@@ -1,15 +1,16 @@
 # SPDX-License-Identifier: Apache-2.0
-"""Installs genhoi_core (ROS-free library) and genhoi_ros (ROS 2 nodes) as one
-ament_python package named genhoi_ros. See README.md for the two ways to build
-(scripts/bootstrap.sh into .venv, or colcon on a ROS 2 Jazzy install).
+"""Install genhoi_core (ROS-free library) and genhoi_ros (ROS 2 nodes) as one package.
+
+The ament_python package is named genhoi_ros. See README.md for the two ways to
+build (scripts/bootstrap.sh into .venv, or colcon on a ROS 2 Jazzy install).
 
 Python: tested on 3.11 only (the ROS 2 Jazzy PyPI wheels are built for it);
 python_requires is >=3.10 because the code uses 3.10 library features (e.g.
 ``dataclass(kw_only=True)`` in genhoi_core.models.text_motion). Python 3.9, RHEL 9's
 default interpreter, is NOT supported; this file itself keeps to 3.9 syntax so
-pip there prints the python_requires refusal instead of a SyntaxError."""
+pip there prints the python_requires refusal instead of a SyntaxError.
+"""
 
-from glob import glob
 from pathlib import Path
 from typing import Dict, List, Tuple
 
@@ -20,8 +21,10 @@ ROOT = Path(__file__).resolve().parent
 
 
 def tree(folder: str, pattern: str = "**/*") -> List[Tuple[str, List[str]]]:
-    """data_files entries installing folder/<pattern> under share/<PACKAGE>/, keeping
-    sub-folders; [] when the folder is missing or empty (globs tolerate empty dirs)."""
+    """Return data_files entries installing folder/<pattern> under share/<PACKAGE>/.
+
+    Sub-folders are kept; [] when the folder is missing or empty.
+    """
     grouped: Dict[str, List[str]] = {}
     for full in sorted(ROOT.glob(f"{folder}/{pattern}")):  # Path.glob: glob(root_dir=) needs 3.10
         path = full.relative_to(ROOT).as_posix()
@@ -38,8 +41,10 @@ def asset_globs() -> List[str]:
 
 
 def weight_globs() -> List[str]:
-    """package_data patterns for every shipped weight file under genhoi_core/weights/ (any depth:
-    the ablation checkpoints sit one level deeper than the main ones)."""
+    """Return package_data patterns for every shipped weight file under genhoi_core/weights/.
+
+    Any depth: the ablation checkpoints sit one level deeper than the main ones.
+    """
     weights = ROOT / "genhoi_core" / "weights"
     dirs = [weights, *sorted(d for d in weights.rglob("*") if d.is_dir())] if weights.is_dir() else []
     return [f"{d.relative_to(ROOT / 'genhoi_core').as_posix()}/*" for d in dirs if "__pycache__" not in d.parts]

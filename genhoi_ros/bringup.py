@@ -24,13 +24,13 @@ shutdown waits for them.
 
 from __future__ import annotations
 
+from concurrent.futures import ThreadPoolExecutor
 import os
+from pathlib import Path
 import re
 import signal
 import threading
 import time
-from concurrent.futures import ThreadPoolExecutor
-from pathlib import Path
 
 from genhoi_core.errors import GenHOIError
 
@@ -39,7 +39,7 @@ SHUTDOWN_GRACE_S = 5.0  # s: how long a running generation may take to stop afte
 
 
 def default_params_file() -> Path | None:
-    """The installed ``config/genhoi.yaml`` of genhoi_ros, or None."""
+    """Return the installed ``config/genhoi.yaml`` of genhoi_ros, or None."""
     try:
         from genhoi_ros.mesh_uri import package_share
 
@@ -100,7 +100,7 @@ def check_namespace(namespace: str) -> str:
 
 
 def parameter_overrides(values: dict):
-    """rclpy Parameters from ``{name: value}`` (an empty list is taken as a string array)."""
+    """Return rclpy Parameters from ``{name: value}`` (an empty list is taken as a string array)."""
     from rclpy.parameter import Parameter
 
     return [Parameter(name, Parameter.Type.STRING_ARRAY, []) if value == [] else Parameter(name, value=value)
@@ -193,7 +193,7 @@ def serve(make_nodes, *, args=None, stop: threading.Event | None = None, install
 
 
 def main_for(node_class, name: str, args=None) -> int:
-    """``main`` of a single node (``ros2 run genhoi_ros <name>``): serve it; 1 when it cannot start."""
+    """Run one node as ``main`` (``ros2 run genhoi_ros <name>``): serve it; 1 when it cannot start."""
     import rclpy
     from rclpy.exceptions import ParameterException
 

@@ -23,21 +23,21 @@ World frame everywhere: z up, x forward, metres, seconds (REP-103).
 
 from __future__ import annotations
 
-import json
 from array import array
+import json
 from typing import Any
 
+from builtin_interfaces.msg import Time
+from genhoi_msgs.msg import HOITrajectory
+from genhoi_msgs.msg import PlausibilityReport as PlausibilityReportMsg
+from geometry_msgs.msg import Point
 import numpy as np
+from shape_msgs.msg import Mesh, MeshTriangle
 
 from genhoi_core import rotations, skeleton
 from genhoi_core.errors import MeshTooLargeError, SequenceError
 from genhoi_core.geometry.mesh import DEFAULT_MAX_FACES, ObjectMesh
 from genhoi_core.sequence import HOISequence
-
-from builtin_interfaces.msg import Time
-from geometry_msgs.msg import Point
-from genhoi_msgs.msg import HOITrajectory, PlausibilityReport as PlausibilityReportMsg
-from shape_msgs.msg import Mesh, MeshTriangle
 
 __all__ = ["sequence_to_msg", "msg_to_sequence", "mesh_to_msg", "msg_to_mesh", "report_to_msg", "msg_to_report"]
 
@@ -52,13 +52,13 @@ _FRAME_FIELDS: dict[str, tuple[int, ...]] = {
     "contact_probabilities": (_NUM_CONTACTS,),
 }
 _VERTICES_PER_FACE = 3  # a mesh of F triangles references at most 3F vertices (as in ObjectMesh)
-_MIN_QUAT_NORM = 1e-6
+_MIN_QUAT_NORM = 1e-6  # a quaternion shorter than this has no direction: refused, not normalised
 _MAX_METADATA_CHARS = 1 << 20  # characters of metadata_json; a sequence's own metadata is a few kB
-_MAX_METADATA_DEPTH = 32  # levels of nested JSON objects/arrays in metadata_json  # a quaternion shorter than this has no direction: refused, not normalised
+_MAX_METADATA_DEPTH = 32  # levels of nested JSON objects/arrays in metadata_json
 
 
 def _f32(values: np.ndarray) -> array:
-    """A float32 ``array.array`` with the values of ``values`` in C order."""
+    """Return a float32 ``array.array`` with the values of ``values`` in C order."""
     return array("f", np.ascontiguousarray(values, dtype=np.float32).tobytes())
 
 
@@ -217,7 +217,7 @@ def msg_to_sequence(msg: HOITrajectory, *, object_mesh: ObjectMesh | None = None
 
 
 def mesh_to_msg(mesh: ObjectMesh) -> Mesh:
-    """A ``shape_msgs/Mesh`` with the mesh's vertices (metres, float64) and triangles."""
+    """Return a ``shape_msgs/Mesh`` with the mesh's vertices (metres, float64) and triangles."""
     msg = Mesh()
     msg.vertices = [Point(x=x, y=y, z=z) for x, y, z in np.asarray(mesh.vertices, dtype=np.float64).tolist()]
     # ObjectMesh guarantees 0 <= index < num_vertices, so uint32 holds every index.
@@ -226,7 +226,7 @@ def mesh_to_msg(mesh: ObjectMesh) -> Mesh:
 
 
 def msg_to_mesh(msg: Mesh, *, name: str = "", max_faces: int = DEFAULT_MAX_FACES) -> ObjectMesh:
-    """An :class:`ObjectMesh` from a ``shape_msgs/Mesh`` (vertices in metres).
+    """Return an :class:`ObjectMesh` from a ``shape_msgs/Mesh`` (vertices in metres).
 
     The vertex and triangle counts are checked against ``max_faces`` (and
     ``3 * max_faces`` vertices, :data:`genhoi_core.geometry.mesh.DEFAULT_MAX_VERTICES`
@@ -268,7 +268,7 @@ def report_to_msg(report: Any, *, request_id: str = "", frame_id: str = "world",
 
 
 def msg_to_report(msg: PlausibilityReportMsg) -> Any:
-    """A :class:`genhoi_core.simulation.PlausibilityReport` from the ROS message."""
+    """Return a :class:`genhoi_core.simulation.PlausibilityReport` from the ROS message."""
     from genhoi_core.simulation.plausibility import PlausibilityReport  # deferred: pulls in MuJoCo
 
     data = {name: getattr(msg, name) for name in msg.get_fields_and_field_types() if name not in _REPORT_ROS_ONLY}

@@ -41,28 +41,27 @@ import threading
 import time
 import traceback
 
+from genhoi_msgs.action import GenerateHOI
+from genhoi_msgs.msg import HOITrajectory
+from nav_msgs.msg import Path
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from shape_msgs.msg import Mesh
+from std_msgs.msg import String
+from trajectory_msgs.msg import JointTrajectory
 
 from genhoi_core.errors import GenHOIError
 from genhoi_core.export.ros_layout import DEFAULT_MARKER_MAX_FACES
 from genhoi_core.geometry.mesh import DEFAULT_MAX_FACES, ObjectMesh
-from genhoi_core.pipeline import MAX_SAMPLER_STEPS, GenerationCancelled, GenHOIPipeline
+from genhoi_core.pipeline import GenerationCancelled, GenHOIPipeline, MAX_SAMPLER_STEPS
 from genhoi_core.representation import WINDOW_FRAMES
-from genhoi_ros import mesh_uri, node_utils
+from genhoi_ros import mesh_uri
 from genhoi_ros import message_builders as mb
-from genhoi_ros.message_builders import descriptor as d
-from genhoi_ros import standard_msgs
+from genhoi_ros import node_utils, standard_msgs
 from genhoi_ros.conversions import mesh_to_msg, msg_to_mesh, sequence_to_msg
-
-from genhoi_msgs.action import GenerateHOI
-from genhoi_msgs.msg import HOITrajectory
-from nav_msgs.msg import Path
-from shape_msgs.msg import Mesh
-from std_msgs.msg import String
-from trajectory_msgs.msg import JointTrajectory
+from genhoi_ros.message_builders import descriptor as d
 
 LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 # A volatile reader matches volatile and transient-local writers (a transient-local reader

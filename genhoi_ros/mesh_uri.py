@@ -41,9 +41,9 @@ and only when a ``package://`` URI is used.
 from __future__ import annotations
 
 import os
+from pathlib import Path, PurePosixPath
 import re
 import stat
-from pathlib import Path, PurePosixPath
 from urllib.parse import unquote, urlsplit
 
 from genhoi_core.errors import MeshError
@@ -62,9 +62,9 @@ class MeshUriError(MeshError):
 
 
 def package_share(package: str = PACKAGE) -> Path:
-    """The share directory of ``package`` (ament index), or MeshUriError."""
+    """Return the share directory of ``package`` (ament index), or MeshUriError."""
     try:
-        from ament_index_python.packages import PackageNotFoundError, get_package_share_directory
+        from ament_index_python.packages import get_package_share_directory, PackageNotFoundError
     except ImportError as err:  # pragma: no cover - ament_index_python ships with rclpy
         raise MeshUriError(f"package:// URIs need ament_index_python ({err})") from None
     if not _PACKAGE_NAME_RE.match(package):
@@ -102,7 +102,7 @@ def _relative_parts(text: str, what: str) -> tuple[str, ...]:
 
 
 def _root_dirs(root: str) -> list[Path]:
-    """The resolved directories that count as inside ``root``."""
+    """Return the resolved directories that count as inside ``root``."""
     package = _split_package(root)
     if package is not None:
         share = package_share(package[0])
@@ -150,7 +150,7 @@ def _candidates(uri: str, roots: list[tuple[str, list[Path]]]) -> list[Path]:
 
 
 def resolve_mesh_uri(uri: str, roots, *, max_bytes: int = DEFAULT_MAX_BYTES) -> Path:
-    """The resolved path of the mesh file ``uri`` names, checked as the module docstring says.
+    """Return the resolved path of the mesh file ``uri`` names, checked as the module docstring says.
 
     Args:
         uri: the URI or path.

@@ -21,15 +21,23 @@ World frame: z up, x forward, metres (REP-103); quaternions x, y, z, w.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, fields
+import math
 from typing import Callable
 
+from builtin_interfaces.msg import Duration, Time
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from genhoi_msgs.action import GenerateHOI
+from genhoi_msgs.msg import PlausibilityReport
+from geometry_msgs.msg import Point, Pose, PoseStamped, Quaternion, TransformStamped, Vector3
 import numpy as np
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from sensor_msgs.msg import JointState
+from std_msgs.msg import ColorRGBA, Header, String
+from visualization_msgs.msg import Marker, MarkerArray
 
 from genhoi_core import rotations
-from genhoi_core.errors import (FileFormatError, GenHOIError, MeshError, SequenceError,
-                                SkeletonError, WeightsError)
+from genhoi_core.errors import FileFormatError, GenHOIError, MeshError, SequenceError, SkeletonError, WeightsError
 from genhoi_core.export import ros_layout
 from genhoi_core.geometry.mesh import ObjectMesh
 from genhoi_core.models.guidance import GuidanceConfig
@@ -38,16 +46,6 @@ from genhoi_core.representation import WINDOW_FRAMES
 from genhoi_core.sequence import HOISequence
 from genhoi_core.text.validation import TextError
 from genhoi_ros.conversions import msg_to_mesh, msg_to_sequence
-
-from builtin_interfaces.msg import Duration, Time
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from genhoi_msgs.action import GenerateHOI
-from genhoi_msgs.msg import PlausibilityReport
-from geometry_msgs.msg import Point, Pose, PoseStamped, Quaternion, TransformStamped, Vector3
-from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
-from sensor_msgs.msg import JointState
-from std_msgs.msg import ColorRGBA, Header, String
-from visualization_msgs.msg import Marker, MarkerArray
 
 Result = GenerateHOI.Result
 DIAGNOSTIC_NAME = "genhoi: plausibility"
@@ -61,7 +59,7 @@ MAX_CANDIDATES = 16  # best-of-N candidates a goal may ask for (GenerateHOI.cand
 def descriptor(description: str, *, int_range: tuple[int, int] | None = None,
                float_range: tuple[float, float] | None = None, read_only: bool = False,
                constraints: str = "") -> ParameterDescriptor:
-    """A ParameterDescriptor; ``int_range``/``float_range`` are inclusive (from, to)."""
+    """Return a ParameterDescriptor; ``int_range``/``float_range`` are inclusive (from, to)."""
     desc = ParameterDescriptor(description=description, read_only=read_only, additional_constraints=constraints)
     if int_range is not None:
         desc.integer_range = [IntegerRange(from_value=int_range[0], to_value=int_range[1], step=1)]
@@ -117,13 +115,13 @@ def _guarded(code: int, what: str, make):
 
 
 def sampler_options(name: str, steps: int, guidance: bool) -> SamplerOptions:
-    """SamplerOptions (OptionsError on a bad name or step count)."""
+    """Return SamplerOptions (OptionsError on a bad name or step count)."""
     return SamplerOptions(name=name, steps=int(steps), guidance=GuidanceConfig(enabled=bool(guidance)))
 
 
 def request_from_goal(goal, *, defaults: GeneratorDefaults, load_mesh: Callable[[str], ObjectMesh],
                       max_faces: int) -> GenerationRequest:
-    """A :class:`GenerationRequest` from a ``GenerateHOI.Goal``; :class:`RequestError` on bad fields.
+    """Return a :class:`GenerationRequest` from a ``GenerateHOI.Goal``; :class:`RequestError` on bad fields.
 
     The mesh is the goal's ``object_mesh`` when it has vertices or triangles, else
     the file at ``object_mesh_uri`` (``load_mesh``: URI -> ObjectMesh, restricted
@@ -156,7 +154,7 @@ def request_from_goal(goal, *, defaults: GeneratorDefaults, load_mesh: Callable[
 
 
 def error_code_for(err: BaseException) -> int:
-    """The GenerateHOI.Result error code of an exception raised while handling a goal."""
+    """Return the GenerateHOI.Result error code of an exception raised while handling a goal."""
     if isinstance(err, RequestError):
         return err.code
     if isinstance(err, GenerationCancelled):
@@ -312,7 +310,7 @@ class TrajectoryFrames:
 
 
 def robot_description_msg() -> String:
-    """The genhoi human URDF (ros_layout.urdf_xml) as std_msgs/String for /robot_description."""
+    """Return the genhoi human URDF (ros_layout.urdf_xml) as std_msgs/String for /robot_description."""
     return String(data=ros_layout.urdf_xml())
 
 
@@ -385,8 +383,12 @@ REPLAY_STATUS_NAME = "genhoi: replay"
 
 def replay_status_msg(stats, *, queue_depth: int, queue_limit: int, alive: bool,
                       stamp: Time | None = None) -> DiagnosticArray:
-    """The replay node's periodic status: ERROR when its checker thread died, WARN when the queue is full
-    or trajectories were refused or lost, else OK; counts and the last verdict as KeyValues."""
+    """Return the replay node's periodic status on ``diagnostics``.
+
+    ERROR when its checker thread died, WARN when the queue is full or
+    trajectories were refused or lost, else OK; counts and the last verdict as
+    KeyValues.
+    """
     if not alive:
         level, message = DiagnosticStatus.ERROR, "checker thread stopped"
     elif queue_depth >= queue_limit:

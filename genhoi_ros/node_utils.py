@@ -120,21 +120,25 @@ class ReplayStats:
 
 
 def message_lost_callbacks(on_lost):
-    """SubscriptionEventCallbacks calling ``on_lost(info)`` when the middleware reports lost messages."""
+    """Return SubscriptionEventCallbacks calling ``on_lost(info)`` when the middleware reports lost messages."""
     from rclpy.event_handler import SubscriptionEventCallbacks
 
     return SubscriptionEventCallbacks(message_lost=on_lost)
 
 
 class Throttle:
-    """At most ``rate_hz`` events per second: :meth:`ready` says whether one may go now."""
+    """At most ``rate_hz`` events per second: :meth:`ready` says whether one may go now.
 
-    def __init__(self, rate_hz: float):
+    ``clock``: seconds, monotonic (tests pass their own).
+    """
+
+    def __init__(self, rate_hz: float, *, clock: Callable[[], float] = time.monotonic):
         self._interval = 1.0 / rate_hz
+        self._clock = clock
         self._last = -float("inf")
 
     def ready(self) -> bool:
-        now = time.monotonic()
+        now = self._clock()
         if now - self._last < self._interval:
             return False
         self._last = now
@@ -142,10 +146,10 @@ class Throttle:
 
     def wait(self) -> None:
         """Sleep until the next event may go, and count it as sent."""
-        remaining = self._last + self._interval - time.monotonic()
+        remaining = self._last + self._interval - self._clock()
         if remaining > 0:
             time.sleep(remaining)
-        self._last = time.monotonic()
+        self._last = self._clock()
 
 
 def declare_parameters(node, table, checks: dict[str, Callable[[Any], str]] | None = None) -> Params:
@@ -268,9 +272,8 @@ class TrajectoryStreamer:
     """
 
     def __init__(self, node):
-        from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
-
         from geometry_msgs.msg import PoseStamped
+        from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
         from sensor_msgs.msg import JointState
         from tf2_msgs.msg import TFMessage
         from visualization_msgs.msg import MarkerArray

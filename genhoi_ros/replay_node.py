@@ -32,22 +32,22 @@ import sys
 import threading
 import traceback
 
+from diagnostic_msgs.msg import DiagnosticArray
+from genhoi_msgs.msg import HOITrajectory, PlausibilityReport
+from genhoi_msgs.srv import CheckPlausibility
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from shape_msgs.msg import Mesh
 
 from genhoi_core.errors import GenHOIError
 from genhoi_core.geometry.mesh import DEFAULT_MAX_FACES, ObjectMesh
 from genhoi_core.simulation import check_plausibility
-from genhoi_ros import mesh_uri, node_utils
+from genhoi_ros import mesh_uri
 from genhoi_ros import message_builders as mb
+from genhoi_ros import node_utils
 from genhoi_ros.conversions import msg_to_mesh, msg_to_sequence
 from genhoi_ros.message_builders import descriptor as d
-
-from diagnostic_msgs.msg import DiagnosticArray
-from genhoi_msgs.msg import HOITrajectory, PlausibilityReport
-from genhoi_msgs.srv import CheckPlausibility
-from shape_msgs.msg import Mesh
 
 QUEUE_DEPTH = 8  # trajectories waiting for the checker; more are refused with an ERROR (docs/ros.md)
 STATUS_PERIOD_S = 1.0  # s between periodic "genhoi: replay" statuses on diagnostics
@@ -79,6 +79,7 @@ PARAMETERS = [
 
 
 class ReplayNode(Node):
+
     def __init__(self, *, node_name: str = "replay", **kwargs):
         super().__init__(node_name, **kwargs)
         self.params = node_utils.declare_parameters(self, PARAMETERS, {"mesh_roots": node_utils.check_mesh_roots})

@@ -23,19 +23,18 @@ The maths (URDF forward kinematics) is :mod:`genhoi_core.export.urdf_tf`.
 
 from __future__ import annotations
 
+from builtin_interfaces.msg import Duration, Time
+from geometry_msgs.msg import Point, Pose, PoseStamped, Quaternion, Transform, TransformStamped, Vector3
+from nav_msgs.msg import Path
 import numpy as np
+from std_msgs.msg import Header
+from tf2_msgs.msg import TFMessage
+from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from genhoi_core import rotations
 from genhoi_core.export import ros_layout
 from genhoi_core.export.urdf_tf import UrdfKinematics
 from genhoi_core.sequence import HOISequence
-
-from builtin_interfaces.msg import Duration, Time
-from geometry_msgs.msg import Point, Pose, PoseStamped, Quaternion, Transform, TransformStamped, Vector3
-from nav_msgs.msg import Path
-from std_msgs.msg import Header
-from tf2_msgs.msg import TFMessage
-from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 _NS_PER_S = 1_000_000_000
 
@@ -75,13 +74,13 @@ class BodyTF:
         self._trans, self._quats = self.kinematics.moving_transforms(ros_layout.joint_state_positions(seq), names)
 
     def transforms(self, frame: int, stamp: Time) -> list[TransformStamped]:
-        """The moving joints' transforms at ``frame`` (for /tf)."""
+        """Return the moving joints' transforms at ``frame`` (for /tf)."""
         p = self.prefix
         return [_transform(p + j.parent, p + j.child, stamp, self._trans[frame, m], self._quats[frame, m])
                 for m, j in enumerate(self.kinematics.moving)]
 
     def static_message(self, stamp: Time) -> TFMessage:
-        """The fixed joints' transforms (for /tf_static, latched)."""
+        """Return the fixed joints' transforms (for /tf_static, latched)."""
         trans, quats = self.kinematics.fixed_transforms()
         p = self.prefix
         return TFMessage(transforms=[_transform(p + j.parent, p + j.child, stamp, trans[f], quats[f])
@@ -89,7 +88,7 @@ class BodyTF:
 
 
 def joint_trajectory_msg(seq: HOISequence, *, stamp: Time, frame_id: str) -> JointTrajectory:
-    """The body as a JointTrajectory on the URDF joint names (``ros_layout.joint_state_names``)."""
+    """Return the body as a JointTrajectory on the URDF joint names (``ros_layout.joint_state_names``)."""
     positions = ros_layout.joint_state_positions(seq, unwrap=True)  # no +-pi jumps between points
     return JointTrajectory(
         header=Header(stamp=stamp, frame_id=frame_id), joint_names=ros_layout.joint_state_names(),
@@ -98,7 +97,7 @@ def joint_trajectory_msg(seq: HOISequence, *, stamp: Time, frame_id: str) -> Joi
 
 
 def object_path_msg(seq: HOISequence, *, stamp: Time, frame_id: str) -> Path:
-    """The object trajectory as nav_msgs/Path, pose i stamped ``stamp + i / fps``."""
+    """Return the object trajectory as nav_msgs/Path, pose i stamped ``stamp + i / fps``."""
     quats = rotations.matrix_to_quat_xyzw(np.asarray(seq.object_rot, np.float64))
     poses = []
     for i in range(seq.num_frames):

@@ -21,7 +21,7 @@ at all, ``genhoi bringup --params config/genhoi.yaml`` runs the same two nodes.
 
 import os
 
-from ament_index_python.packages import PackageNotFoundError, get_package_share_directory
+from ament_index_python.packages import get_package_share_directory, PackageNotFoundError
 from launch import LaunchDescription
 from launch.actions import DeclareLaunchArgument, GroupAction, OpaqueFunction
 from launch.conditions import IfCondition
@@ -30,10 +30,10 @@ from launch_ros.actions import Node, PushRosNamespace
 
 
 def _robot_description(share: str) -> str:
-    """The human URDF shipped in sim/ (written by scripts/make_urdf.py from ros_layout)."""
-    path = os.path.join(share, 'sim', 'genhoi_human.urdf')
+    """Return the human URDF shipped in sim/ (written by scripts/make_urdf.py from ros_layout)."""
+    path = os.path.join(share, "sim", "genhoi_human.urdf")
     if os.path.isfile(path):
-        with open(path, encoding='utf-8') as stream:
+        with open(path, encoding="utf-8") as stream:
             return stream.read()
     from genhoi_core.export.ros_layout import urdf_xml
 
@@ -41,11 +41,11 @@ def _robot_description(share: str) -> str:
 
 
 # optional nodes: (launch argument that starts it, its package)
-_OPTIONAL = (('use_robot_state_publisher', 'robot_state_publisher'), ('use_rviz', 'rviz2'))
+_OPTIONAL = (("use_robot_state_publisher", "robot_state_publisher"), ("use_rviz", "rviz2"))
 
 
 def _is_true(text: str) -> bool:
-    return text.strip().lower() in ('true', '1')
+    return text.strip().lower() in ("true", "1")
 
 
 def _check_optional_packages(context):
@@ -63,59 +63,59 @@ def _check_optional_packages(context):
         except PackageNotFoundError:
             raise RuntimeError(
                 f"{argument} is true but the package '{package}' is not installed: "
-                f'install it or pass {argument}:=false') from None
+                f"install it or pass {argument}:=false") from None
     return []
 
 
 def generate_launch_description():
-    share = get_package_share_directory('genhoi_ros')
-    params_file = LaunchConfiguration('params_file')
-    use_rviz = LaunchConfiguration('use_rviz')
-    use_rsp = LaunchConfiguration('use_robot_state_publisher')
-    use_sim_time = LaunchConfiguration('use_sim_time')
-    frame_prefix = LaunchConfiguration('frame_prefix')
+    share = get_package_share_directory("genhoi_ros")
+    params_file = LaunchConfiguration("params_file")
+    use_rviz = LaunchConfiguration("use_rviz")
+    use_rsp = LaunchConfiguration("use_robot_state_publisher")
+    use_sim_time = LaunchConfiguration("use_sim_time")
+    frame_prefix = LaunchConfiguration("frame_prefix")
     # the generator publishes robot_description and the body TF itself unless robot_state_publisher does
     generator_owns_body = PythonExpression(["'", use_rsp, "'.strip().lower() not in ('true', '1')"])
-    common = {'use_sim_time': PythonExpression(["'", use_sim_time, "'.strip().lower() in ('true', '1')"])}
+    common = {"use_sim_time": PythonExpression(["'", use_sim_time, "'.strip().lower() in ('true', '1')"])}
 
     return LaunchDescription([
         DeclareLaunchArgument(
-            'params_file', default_value=os.path.join(share, 'config', 'genhoi.yaml'),
-            description='ros2 params YAML for the generator and replay nodes'),
+            "params_file", default_value=os.path.join(share, "config", "genhoi.yaml"),
+            description="ros2 params YAML for the generator and replay nodes"),
         DeclareLaunchArgument(
-            'namespace', default_value='', description='Namespace of every node and topic (e.g. robot1)'),
+            "namespace", default_value="", description="Namespace of every node and topic (e.g. robot1)"),
         DeclareLaunchArgument(
-            'frame_prefix', default_value='',
+            "frame_prefix", default_value="",
             description="Prefix of every TF frame and header frame_id (e.g. 'robot1/')"),
         DeclareLaunchArgument(
-            'use_sim_time', default_value='false', description='Follow /clock instead of the wall clock'),
+            "use_sim_time", default_value="false", description="Follow /clock instead of the wall clock"),
         DeclareLaunchArgument(
-            'use_rviz', default_value='false', description='Start RViz with config/genhoi.rviz'),
+            "use_rviz", default_value="false", description="Start RViz with config/genhoi.rviz"),
         DeclareLaunchArgument(
-            'use_robot_state_publisher', default_value='true',
-            description='Start robot_state_publisher (TF of the body from generator/joint_states)'),
+            "use_robot_state_publisher", default_value="true",
+            description="Start robot_state_publisher (TF of the body from generator/joint_states)"),
         OpaqueFunction(function=_check_optional_packages),
         GroupAction([
-            PushRosNamespace(LaunchConfiguration('namespace')),
+            PushRosNamespace(LaunchConfiguration("namespace")),
             Node(
-                package='genhoi_ros', executable='generator', name='generator', output='screen',
+                package="genhoi_ros", executable="generator", name="generator", output="screen",
                 parameters=[params_file, common, {
-                    'frame_prefix': frame_prefix,
-                    'publish_robot_description': generator_owns_body,
-                    'publish_body_tf': generator_owns_body}]),
+                    "frame_prefix": frame_prefix,
+                    "publish_robot_description": generator_owns_body,
+                    "publish_body_tf": generator_owns_body}]),
             Node(
-                package='genhoi_ros', executable='replay', name='replay', output='screen',
+                package="genhoi_ros", executable="replay", name="replay", output="screen",
                 parameters=[params_file, common]),
             Node(
-                package='robot_state_publisher', executable='robot_state_publisher',
-                name='robot_state_publisher', output='screen',
-                parameters=[common, {'robot_description': _robot_description(share),
-                                     'frame_prefix': frame_prefix}],
-                remappings=[('joint_states', 'generator/joint_states')],
+                package="robot_state_publisher", executable="robot_state_publisher",
+                name="robot_state_publisher", output="screen",
+                parameters=[common, {"robot_description": _robot_description(share),
+                                     "frame_prefix": frame_prefix}],
+                remappings=[("joint_states", "generator/joint_states")],
                 condition=IfCondition(use_rsp)),
             Node(
-                package='rviz2', executable='rviz2', name='rviz2', output='screen',
-                arguments=['-d', os.path.join(share, 'config', 'genhoi.rviz')],
+                package="rviz2", executable="rviz2", name="rviz2", output="screen",
+                arguments=["-d", os.path.join(share, "config", "genhoi.rviz")],
                 parameters=[common],
                 condition=IfCondition(use_rviz)),
         ]),

@@ -1,7 +1,7 @@
 """Build the shipped motion library (motion source (b)) from a built dataset.
 
-    .venv/bin/python scripts/build_motion_library.py --data DIR --num 120 \
-        --out genhoi_core/weights/motion_library.npz
+.venv/bin/python scripts/build_motion_library.py --data DIR --num 120 \
+    --out genhoi_core/weights/motion_library.npz
 """
 
 from __future__ import annotations

@@ -21,8 +21,8 @@ import numpy as np
 import torch
 
 from genhoi_core.data.store import HOIStore
-from genhoi_core.evaluation.text_motion import (DEFAULT_WEIGHTS, frechet_distance, load_text_motion,
-                                                motion_embeddings, r_precision, text_embeddings)
+from genhoi_core.evaluation.text_motion import (DEFAULT_WEIGHTS, frechet_distance, load_text_motion, motion_embeddings,
+                                                r_precision, text_embeddings)
 from genhoi_core.training.loop import load_text_embeddings
 
 JITTER_M = 0.02  # std of the Gaussian noise added to every joint coordinate of every frame, metres
@@ -42,7 +42,8 @@ def main() -> None:
     parser.add_argument("--weights", default=str(DEFAULT_WEIGHTS), help="extractor checkpoint directory")
     parser.add_argument("--data", required=True, help="dataset whose ground-truth R-precision is measured")
     parser.add_argument("--other", required=True, help="a differently distributed dataset, for FID")
-    parser.add_argument("--repeats", type=int, default=20, help="R-precision shuffles (seeds 0..N-1) and FID random halvings")
+    parser.add_argument("--repeats", type=int, default=20,
+                        help="R-precision shuffles (seeds 0..N-1) and FID random halvings")
     args = parser.parse_args()
     torch.set_num_threads(1)
     model = load_text_motion(args.weights)

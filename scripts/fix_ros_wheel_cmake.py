@@ -16,9 +16,9 @@ after every ``pip install`` of ROS wheels (scripts/bootstrap.sh does).
 
 from __future__ import annotations
 
+from pathlib import Path
 import sys
 import sysconfig
-from pathlib import Path
 
 WHEEL_PREFIX = "/opt/python/cp311-cp311"
 WHEEL_PY_INCLUDE = f"{WHEEL_PREFIX}/include/python3.11"

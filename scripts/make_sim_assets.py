@@ -15,8 +15,8 @@ generation.
 from __future__ import annotations
 
 import argparse
-import sys
 from pathlib import Path
+import sys
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))

@@ -13,8 +13,8 @@ tests/test_export.py checks that the shipped file equals a fresh generation.
 from __future__ import annotations
 
 import argparse
-import sys
 from pathlib import Path
+import sys
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))

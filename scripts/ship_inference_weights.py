@@ -12,7 +12,7 @@ import argparse
 import json
 from pathlib import Path
 
-from genhoi_core.training.checkpoint import CONFIG_FILE, TRAINER_FILE, load_model, save_checkpoint
+from genhoi_core.training.checkpoint import CONFIG_FILE, load_model, save_checkpoint, TRAINER_FILE
 
 
 def main(argv=None) -> int:

@@ -22,13 +22,13 @@ launch_testing = pytest.importorskip(
     "launch_testing",
     reason="launch_testing is not installed here (PyPI ROS wheels lack it); run with a full ROS 2 install")
 
+from ament_index_python.packages import get_package_share_directory, PackageNotFoundError  # noqa: E402, I100
 import launch  # noqa: E402
+from launch.actions import IncludeLaunchDescription  # noqa: E402
+from launch.launch_description_sources import PythonLaunchDescriptionSource  # noqa: E402
 import launch_testing.actions  # noqa: E402
 import launch_testing.asserts  # noqa: E402
 import rclpy  # noqa: E402
-from ament_index_python.packages import PackageNotFoundError, get_package_share_directory  # noqa: E402
-from launch.actions import IncludeLaunchDescription  # noqa: E402
-from launch.launch_description_sources import PythonLaunchDescriptionSource  # noqa: E402
 from rclpy.action import ActionClient  # noqa: E402
 
 # Run directly with ``launch_test`` no conftest.py isolates the ROS graph: keep this
@@ -67,6 +67,7 @@ def generate_test_description():
 
 
 class TestGenerateWhileLaunched(unittest.TestCase):
+
     @classmethod
     def setUpClass(cls):
         rclpy.init()
@@ -85,11 +86,11 @@ class TestGenerateWhileLaunched(unittest.TestCase):
         return future.result()
 
     def test_generator_serves_a_goal(self):
-        import trimesh
         from action_msgs.msg import GoalStatus
+        from genhoi_msgs.action import GenerateHOI
+        import trimesh
 
         from genhoi_core.geometry.mesh import ObjectMesh
-        from genhoi_msgs.action import GenerateHOI
         from genhoi_ros.conversions import mesh_to_msg, msg_to_sequence
 
         client = ActionClient(self.node, GenerateHOI, "/generator/generate")
@@ -109,6 +110,7 @@ class TestGenerateWhileLaunched(unittest.TestCase):
 
 @launch_testing.post_shutdown_test()
 class TestCleanShutdown(unittest.TestCase):
+
     def test_exit_codes(self, proc_info, params_file):
         os.unlink(params_file)
         launch_testing.asserts.assertExitCodes(proc_info)

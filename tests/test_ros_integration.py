@@ -12,40 +12,49 @@ from __future__ import annotations
 
 import inspect
 import json
+import os
 import time
 
-import numpy as np
 import pytest
 
-from test_ros_nodes import STEPS, TIMEOUT_S, Graph, _box, _goal, _static_sequence, _wait  # noqa: F401 (pipeline)
-from test_ros_nodes import pipeline  # noqa: F401 - the module-scoped fixture
+try:
+    import genhoi_msgs.srv  # noqa: F401
+    import rclpy  # noqa: F401
+    import tf2_msgs.msg  # noqa: F401
+except ImportError as err:  # the policy of tests/test_ros_nodes.py
+    if os.environ.get("CI"):
+        raise
+    pytest.skip(f"rclpy/genhoi_msgs/tf2_msgs cannot be imported ({err}); run `make bootstrap`",
+                allow_module_level=True)
 
-from rclpy.parameter import Parameter
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
-
-from genhoi_core import skeleton
-from genhoi_core.export import ros_layout
-from genhoi_core.export.urdf_tf import UrdfKinematics
-from genhoi_core.errors import MeshTooLargeError, SequenceError
-from genhoi_ros import message_builders as mb
-from genhoi_ros.conversions import mesh_to_msg, msg_to_mesh, msg_to_sequence, sequence_to_msg
-from genhoi_ros.generator_node import LATCHED, GeneratorNode
-from genhoi_ros.node_utils import Throttle
-from genhoi_ros.replay_node import QUEUE_DEPTH, ReplayNode
-
-from action_msgs.msg import GoalStatus
+from action_msgs.msg import GoalStatus  # noqa: I100 - after the import guard above
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from genhoi_msgs.action import GenerateHOI
 from genhoi_msgs.msg import HOITrajectory, PlausibilityReport
 from genhoi_msgs.srv import CheckPlausibility
 from geometry_msgs.msg import Point
 from nav_msgs.msg import Path
+import numpy as np
 from rclpy.action import ActionClient
+from rclpy.parameter import Parameter
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from shape_msgs.msg import Mesh, MeshTriangle
 from std_msgs.msg import String
+from test_ros_nodes import _box, _goal, _static_sequence, _wait, STEPS, TIMEOUT_S
+from test_ros_nodes import pipeline as pipeline_fixture  # noqa: F401 - registers the module-scoped `pipeline`
 from tf2_msgs.msg import TFMessage
 from trajectory_msgs.msg import JointTrajectory
+
+from genhoi_core import skeleton
+from genhoi_core.errors import MeshTooLargeError, SequenceError
+from genhoi_core.export import ros_layout
+from genhoi_core.export.urdf_tf import UrdfKinematics
+from genhoi_ros import message_builders as mb
+from genhoi_ros.conversions import mesh_to_msg, msg_to_mesh, msg_to_sequence, sequence_to_msg
+from genhoi_ros.generator_node import GeneratorNode, LATCHED
+from genhoi_ros.node_utils import Throttle
+from genhoi_ros.replay_node import QUEUE_DEPTH, ReplayNode
 
 Result = GenerateHOI.Result
 VOLATILE = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
@@ -123,7 +132,8 @@ def test_two_instances_in_two_namespaces_serve_their_own_goals(graph, pipeline, 
     for ns in ("robot1", "robot2"):
         _generator(graph, pipeline, tmp_path, namespace=ns, frame_prefix=f"{ns}/")
         graph.add(ReplayNode(context=graph.context, namespace=ns, parameter_overrides=_params(dynamic=False)))
-    reports = {ns: graph.collect(PlausibilityReport, f"/{ns}/replay/report", DEEP_LATCHED) for ns in ("robot1", "robot2")}
+    reports = {ns: graph.collect(PlausibilityReport, f"/{ns}/replay/report", DEEP_LATCHED)
+               for ns in ("robot1", "robot2")}
     descriptions = graph.collect(String, "/robot1/robot_description", LATCHED)
     results = {}
     for ns in ("robot1", "robot2"):
@@ -216,25 +226,29 @@ def test_volatile_publishers_produce_a_streamed_trajectory_with_tf(graph, pipeli
 # ----------------------------------------------------------------------------- feedback rate
 
 def test_throttle_allows_at_most_the_rate():
-    throttle = Throttle(30.0)
-    sent, start = 0, time.monotonic()
-    while time.monotonic() - start < 0.5:
-        sent += throttle.ready()
-    assert 14 <= sent <= 16  # 0.5 s at 30 Hz (the first one goes at once)
+    now = [0.0]
+    throttle = Throttle(30.0, clock=lambda: now[0])
+    sent = []
+    for step in range(1000):  # a sampler calling back every millisecond for 1 s
+        now[0] = step * 1e-3
+        if throttle.ready():
+            sent.append(now[0])
+    assert len(sent) == 30 and sent[0] == 0.0  # the first goes at once, then one per 1/30 s
+    assert min(b - a for a, b in zip(sent, sent[1:])) >= 1.0 / 30.0
 
 
 def test_feedback_is_rate_limited_for_a_long_sampler(graph, pipeline, tmp_path):
     _generator(graph, pipeline, tmp_path)
     arrivals = []
     start = time.monotonic()
-    status, result = graph.run(_goal(_box(), sampler_steps=400), lambda fb: arrivals.append(time.monotonic()))
+    handle = graph.send(_goal(_box(), sampler_steps=150), lambda fb: arrivals.append(time.monotonic()))
+    status, result = graph.result(handle, timeout=240.0)
     duration = time.monotonic() - start
     assert status == GoalStatus.STATUS_SUCCEEDED, result.error_message
     _wait(lambda: arrivals, 5.0, "feedback")
+    # the sender sends at most 30 per second of the goal (+ the first and the final one): a bound that
+    # holds however late the messages arrive; one message per denoising step would break it on a fast machine
     assert len(arrivals) <= 30.0 * duration + 2, f"{len(arrivals)} feedback messages in {duration:.2f} s"
-    # no 1 s window holds more than 30 (+2 for delivery jitter); a loaded machine may be slower anyway
-    busiest = max(sum(1 for t in arrivals if a <= t < a + 1.0) for a in arrivals)
-    assert busiest <= 32, f"{busiest} feedback messages within one second"
 
 
 # ----------------------------------------------------------------------------- replay node

@@ -12,31 +12,39 @@ from __future__ import annotations
 
 import math
 import os
+from pathlib import Path
 import signal
 import subprocess
 import sys
 import threading
 import time
-from pathlib import Path
 
 import numpy as np
 import pytest
 
 try:
-    import rclpy  # noqa: F401
     import genhoi_msgs.msg  # noqa: F401
+    import rclpy  # noqa: F401
 except ImportError as err:  # conftest.import_rclpy's policy, at module level
     if os.environ.get("CI"):
         raise
     pytest.skip(f"rclpy/genhoi_msgs cannot be imported ({err}); run `make bootstrap`", allow_module_level=True)
 
-import torch
-import trimesh
-from action_msgs.msg import GoalStatus
+from action_msgs.msg import GoalStatus  # noqa: I100 - after the import guard above
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from genhoi_msgs.action import GenerateHOI
+from genhoi_msgs.msg import HOITrajectory, PlausibilityReport
+from geometry_msgs.msg import Point, PoseStamped
 from rclpy.action import ActionClient
 from rclpy.executors import MultiThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from sensor_msgs.msg import JointState
+from shape_msgs.msg import Mesh
+from std_msgs.msg import String
+import torch
+import trimesh
+from visualization_msgs.msg import Marker, MarkerArray
 
 from genhoi_core import skeleton
 from genhoi_core.geometry.mesh import ObjectMesh
@@ -45,17 +53,8 @@ from genhoi_core.sequence import HOISequence
 from genhoi_ros import bringup, mesh_uri
 from genhoi_ros import message_builders as mb
 from genhoi_ros.conversions import mesh_to_msg, msg_to_sequence, sequence_to_msg
-from genhoi_ros.generator_node import LATCHED, GeneratorNode
+from genhoi_ros.generator_node import GeneratorNode, LATCHED
 from genhoi_ros.replay_node import ReplayNode
-
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
-from genhoi_msgs.action import GenerateHOI
-from genhoi_msgs.msg import HOITrajectory, PlausibilityReport
-from geometry_msgs.msg import Point, PoseStamped
-from sensor_msgs.msg import JointState
-from shape_msgs.msg import Mesh
-from std_msgs.msg import String
-from visualization_msgs.msg import Marker, MarkerArray
 
 Result = GenerateHOI.Result
 ROOT = Path(__file__).resolve().parents[1]
@@ -140,7 +139,7 @@ class Graph:
                                    parameter_overrides=[Parameter(k, value=v) for k, v in params.items()]))
 
     def collect(self, msg_type, topic, qos=10):
-        """A list that fills with the messages arriving on ``topic``."""
+        """Return a list that fills with the messages arriving on ``topic``."""
         box = []
         self.client.create_subscription(msg_type, topic, box.append, qos)
         return box

@@ -15,8 +15,8 @@ the callers. URDF conventions: ``rpy`` is fixed-axis roll-pitch-yaw, i.e.
 
 from __future__ import annotations
 
-import xml.etree.ElementTree as ET
 from dataclasses import dataclass
+import xml.etree.ElementTree as ET
 
 import numpy as np
 
@@ -58,7 +58,7 @@ def _rpy_matrix(rpy: np.ndarray) -> np.ndarray:
 
 
 def parse_urdf_joints(urdf_xml: str) -> list[UrdfJoint]:
-    """The joints of a URDF document, in file order (SkeletonError on an unusable one)."""
+    """Return the joints of a URDF document, in file order (SkeletonError on an unusable one)."""
     try:
         robot = ET.fromstring(urdf_xml)
     except ET.ParseError as err:
@@ -103,7 +103,7 @@ class UrdfKinematics:
         return [j.name for j in self.moving]
 
     def moving_transforms(self, positions, names=None) -> tuple[np.ndarray, np.ndarray]:
-        """``(translations (T, M, 3), quats_xyzw (T, M, 4))`` of the moving joints (order of ``self.moving``).
+        """Return ``(translations (T, M, 3), quats_xyzw (T, M, 4))`` of the moving joints (order of ``self.moving``).
 
         ``positions`` is ``(T, D)`` (or ``(D,)``) JointState positions; ``names``
         their joint names (default: :attr:`moving_names`). Every moving joint must
@@ -130,7 +130,7 @@ class UrdfKinematics:
         return trans, rotations.matrix_to_quat_xyzw(origin_rot[None] @ motion)
 
     def fixed_transforms(self) -> tuple[np.ndarray, np.ndarray]:
-        """``(translations (F, 3), quats_xyzw (F, 4))`` of the fixed joints (order of ``self.fixed``)."""
+        """Return ``(translations (F, 3), quats_xyzw (F, 4))`` of the fixed joints (order of ``self.fixed``)."""
         if not self.fixed:
             return np.zeros((0, 3)), np.zeros((0, 4))
         return (np.stack([j.xyz for j in self.fixed]),
@@ -148,8 +148,8 @@ class UrdfKinematics:
         for f, joint in enumerate(self.fixed):
             local[joint.child] = (joint.parent, np.broadcast_to(fixed_t[f], (num_frames, 3)),
                                   np.broadcast_to(rotations.quat_xyzw_to_matrix(fixed_q[f]), (num_frames, 3, 3)))
-        world: dict[str, tuple[np.ndarray, np.ndarray]] = {self.root: (np.zeros((num_frames, 3)),
-                                                                      np.broadcast_to(np.eye(3), (num_frames, 3, 3)))}
+        identity = np.broadcast_to(np.eye(3), (num_frames, 3, 3))
+        world: dict[str, tuple[np.ndarray, np.ndarray]] = {self.root: (np.zeros((num_frames, 3)), identity)}
 
         def resolve(link: str):
             if link not in world:
