@@ -22,6 +22,7 @@ import os
 import secrets
 import shutil
 import signal
+import sys
 import tempfile
 import threading
 from pathlib import Path
@@ -261,18 +262,30 @@ class TerminatedError(BaseException):
     """SIGTERM arrived; raised in the main thread so that ``finally`` blocks clean up."""
 
 
+_SIGTERM_EXIT = 128 + signal.SIGTERM  # the shell's status for "killed by SIGTERM"
+
+
 @contextlib.contextmanager
-def sigterm_raises() -> Iterator[None]:
-    """Turn SIGTERM into :class:`TerminatedError` inside the block (main thread only)."""
+def sigterm_raises(what: str = "genhoi") -> Iterator[None]:
+    """Inside the block, SIGTERM unwinds the stack (so staging folders are removed) and exits 143.
+
+    The first SIGTERM raises :class:`TerminatedError` in the main thread; later
+    ones are ignored while the cleanup runs. At the end of the block the error
+    becomes one line on stderr and ``SystemExit(143)``. Only in the main thread.
+    """
     if threading.current_thread() is not threading.main_thread():
         yield
         return
 
     def _raise(signum, frame):
+        signal.signal(signal.SIGTERM, signal.SIG_IGN)
         raise TerminatedError(f"terminated by signal {signum}")
 
     previous = signal.signal(signal.SIGTERM, _raise)
     try:
         yield
+    except TerminatedError:
+        print(f"{what}: terminated (SIGTERM); nothing of this run was kept", file=sys.stderr)
+        raise SystemExit(_SIGTERM_EXIT) from None
     finally:
         signal.signal(signal.SIGTERM, previous)
