@@ -245,7 +245,7 @@ def test_concave_mesh_is_decomposed_cached_and_falls_back(tmp_path, monkeypatch)
     monkeypatch.setenv("GENHOI_CACHE_DIR", str(tmp_path))
     ring = trimesh.creation.annulus(r_min=0.05, r_max=0.1, height=0.1)
     mesh = ObjectMesh.from_arrays(ring.vertices, ring.faces, name="ring")
-    hulls, how = sim_model.convex_decomposition(mesh, max_hulls=8)
+    hulls, how = sim_model.convex_decomposition(mesh, max_hulls=8, method="reference")
     assert how == "coacd" and 2 <= len(hulls) <= 8
     assert list((tmp_path / "coacd").glob(f"{mesh.sha256}_*.npz"))
 
@@ -253,11 +253,59 @@ def test_concave_mesh_is_decomposed_cached_and_falls_back(tmp_path, monkeypatch)
         raise RuntimeError("boom")
 
     monkeypatch.setattr(sim_model, "_run_coacd", broken)
-    cached, how = sim_model.convex_decomposition(mesh, max_hulls=8)  # from the cache: CoACD not called
+    cached, how = sim_model.convex_decomposition(mesh, max_hulls=8, method="reference")  # cached: no CoACD
     assert how == "coacd" and len(cached) == len(hulls)
     with pytest.warns(RuntimeWarning, match="CoACD"):
-        fallback, how = sim_model.convex_decomposition(mesh, max_hulls=7)  # not cached -> CoACD -> fails
+        fallback, how = sim_model.convex_decomposition(mesh, max_hulls=7, method="reference")  # CoACD fails
     assert how == "convex_hull_fallback" and len(fallback) == 1
+
+
+def _inside_any(hulls, point) -> bool:
+    from scipy.spatial import Delaunay
+
+    return any(Delaunay(h).find_simplex(np.asarray(point, float)) >= 0 for h in hulls)
+
+
+def test_new_concave_mesh_past_the_budget_gets_the_axis_split(tmp_path, monkeypatch):
+    """No waiting for CoACD: with a zero budget the axis split answers, keeps the ring's hole open,
+    covers its wall, and is cached (a second call does not start CoACD)."""
+    monkeypatch.setenv("GENHOI_CACHE_DIR", str(tmp_path))
+    ring = trimesh.creation.annulus(r_min=0.05, r_max=0.1, height=0.1)
+    mesh = ObjectMesh.from_arrays(ring.vertices, ring.faces, name="ring")
+    hulls, how = sim_model.convex_decomposition(mesh, max_hulls=8, budget_s=0.0)
+    assert how == "axis_split" and 4 <= len(hulls) <= 8
+    assert not _inside_any(hulls, [0, 0, 0]) and not _inside_any(hulls, [0.02, 0.01, 0.04])  # the hole
+    for angle in np.linspace(0, 2 * np.pi, 12, endpoint=False):  # the wall, all the way round
+        assert _inside_any(hulls, [0.075 * np.cos(angle), 0.075 * np.sin(angle), 0.0])
+    assert max(np.abs(h).max(axis=0)[2] for h in hulls) <= 0.05 + 1e-9  # no piece pokes out of the mesh
+
+    def no_coacd(*args, **kwargs):
+        raise AssertionError("CoACD started for a cached mesh")
+
+    monkeypatch.setattr(sim_model, "_start_coacd", no_coacd)
+    again, how = sim_model.convex_decomposition(mesh, max_hulls=8, budget_s=0.0)
+    assert how == "axis_split" and len(again) == len(hulls)
+    assert all(np.array_equal(a, b) for a, b in zip(again, hulls))
+
+
+def test_crashing_coacd_falls_back_to_the_axis_split(tmp_path, monkeypatch):
+    import subprocess
+    import sys
+
+    monkeypatch.setenv("GENHOI_CACHE_DIR", str(tmp_path))
+    monkeypatch.setattr(sim_model, "_start_coacd", lambda *args: subprocess.Popen(
+        [sys.executable, "-c", "import sys; sys.exit('segfault, say')"], stderr=subprocess.PIPE, text=True))
+    box = trimesh.creation.box((0.3, 0.2, 0.1))
+    step = trimesh.util.concatenate([box, box.copy().apply_translation([0.1, 0.0, 0.1])])  # an L profile
+    mesh = ObjectMesh.from_arrays(step.vertices, step.faces, name="step")
+    hulls, how = sim_model.convex_decomposition(mesh, max_hulls=6, budget_s=30.0)
+    assert how == "axis_split" and 2 <= len(hulls) <= 6
+    assert not _inside_any(hulls, [-0.1, 0.0, 0.12])  # above the lower step: empty
+    assert _inside_any(hulls, [-0.1, 0.0, 0.0]) and _inside_any(hulls, [0.1, 0.0, 0.12])
+    with pytest.raises(GenHOIError, match="unknown decomposition method"):
+        sim_model.convex_decomposition(mesh, method="vhacd")
+    with pytest.raises(GenHOIError, match="decomposition must be one of"):
+        SimSettings(decomposition="vhacd")
 
 
 def test_missing_mesh_is_a_genhoi_error():

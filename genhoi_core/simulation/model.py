@@ -16,8 +16,8 @@ Layout of the model (names are the API; tests and tools look them up):
 * **Floor**: a plane geom ``floor`` at z = 0.
 * **Object**: body ``object`` with a free joint ``object_free``; its frame is the
   mesh's canonical frame (the sequence's ``object_pos``/``object_rot``). Collision
-  geometry is one convex hull for convex meshes, else a CoACD convex
-  decomposition (geoms ``object_hull_<k>``). Mass = volume x density, inertia
+  geometry is one convex hull for convex meshes, else a convex decomposition
+  (CoACD within a time budget, else a fast axis split; geoms ``object_hull_<k>``). Mass = volume x density, inertia
   from the mesh.
 * **Grasp welds**: equality constraints ``grasp_left_hand`` / ``grasp_right_hand``
   between the hand joint bodies and the object, inactive by default; the dynamic
@@ -69,7 +69,7 @@ HAND_POINT_SUFFIX = "_point"
 GRASP_WELD_PREFIX = "grasp_"
 HAND_POINT_RADIUS_M = 1e-3  # the point geom's radius; added back to distances
 
-DEFAULT_MAX_HULLS = 16  # cap on CoACD convex pieces (collision cost grows with it)
+DEFAULT_MAX_HULLS = 16  # cap on convex pieces (collision cost grows with it)
 CONVEX_VOLUME_RATIO = 0.97  # mesh volume / hull volume above this: treat the mesh as convex
 COACD_THRESHOLD = 0.05  # CoACD concavity threshold (its default)
 COACD_MAX_HULL_VERTICES = 128
@@ -220,7 +220,7 @@ def scene_mjcf() -> str:
     """MJCF document of ``sim/scene.xml``: floor, light and options around ``humanoid.xml``."""
     return (f'<mujoco model="{SCENE_MODEL_NAME}">\n'
             f'  <!-- {_GENERATED_NOTE} -->\n'
-            f'  <!-- View with: python -m mujoco.viewer --mjcf sim/scene.xml -->\n'
+            f'  <!-- View with the MuJoCo viewer: python -m mujoco.viewer, option mjcf=sim/scene.xml -->\n'
             '  <include file="humanoid.xml"/>\n'
             + _option_xml("  ") + _visual_xml("  ")
             + "  <worldbody>\n" + _stage_xml("    ") + "  </worldbody>\n"
@@ -241,7 +241,7 @@ class ObjectPhysics:
     com_m: np.ndarray  # (3,) centre of mass
     inertia_kg_m2: np.ndarray  # (3, 3) about the centre of mass
     volume_m3: float
-    decomposition: str  # "convex", "coacd" or "convex_hull_fallback"
+    decomposition: str  # "convex", "coacd", "axis_split" or "convex_hull_fallback"
     vertices: np.ndarray  # (V, 3) mesh vertices (for floor and bounding computations)
     planes: tuple[np.ndarray, ...] = ()  # (F_k, 4) outward face planes of each hull (n . x + d <= 0 inside)
     xml: tuple[str, str] = ("", "")  # MJCF (<asset> meshes, <body>) of the object, made once
@@ -298,36 +298,61 @@ with np.load(sys.argv[1]) as data:
 parts = coacd.run_coacd(mesh, **json.loads(sys.argv[3]))
 np.savez(sys.argv[2], **{f"hull_{k}": np.asarray(v, np.float64) for k, (v, _) in enumerate(parts)})
 """
-# CoACD's search settings, lighter than its defaults (seconds instead of a minute for
-# simple shapes; collision checking does not need a finer decomposition).
+# CoACD's search settings, lighter than its defaults. With no time limit (``method=
+# "reference"``, the decomposition of genhoi 0.1 that benchmarks/bench_decomposition.py
+# compares against) they take 2-150 s per mesh on the 2-core development machine.
+# (Coarser voxel resolutions were tried and were slower, not faster, on a ring.)
 COACD_PARAMS = {"threshold": COACD_THRESHOLD, "max_ch_vertex": COACD_MAX_HULL_VERTICES, "preprocess_mode": "auto",
                 "preprocess_resolution": 30, "resolution": 1000, "mcts_nodes": 10, "mcts_iterations": 60,
                 "mcts_max_depth": 2, "seed": 0}
-COACD_TIMEOUT_S = 300.0
+COACD_TIMEOUT_S = 300.0  # the reference decomposition's limit
+# The default ("auto") decomposition gives CoACD at most DECOMPOSITION_BUDGET_S of wall
+# time per new mesh; meanwhile the axis split (axis_split.py, 0.1-1 s) is computed in
+# this process and is used when CoACD has not finished (or failed). Either result is
+# cached, so the budget is paid once per mesh.
+DECOMPOSITION_BUDGET_S = 2.0  # seconds of wall time a new concave mesh may cost at most (plus the split)
+DECOMPOSITION_METHODS = ("auto", "reference", "axis_split")
 
 
-def _run_coacd(vertices: np.ndarray, faces: np.ndarray, max_hulls: int,
-               timeout_s: float = COACD_TIMEOUT_S) -> list[np.ndarray]:
+def _start_coacd(vertices: np.ndarray, faces: np.ndarray, params: dict, folder: Path):
+    """The CoACD child process, writing ``folder/out.npz``."""
     import subprocess
 
-    params = dict(COACD_PARAMS, max_convex_hull=int(max_hulls))
-    with tempfile.TemporaryDirectory(prefix="genhoi-coacd-") as tmp:
-        src, dst = Path(tmp) / "in.npz", Path(tmp) / "out.npz"
-        np.savez(src, vertices=vertices, faces=faces)
-        try:
-            proc = subprocess.run([sys.executable, "-c", _COACD_CHILD, str(src), str(dst), json.dumps(params)],
-                                  capture_output=True, text=True, timeout=timeout_s)
-        except subprocess.TimeoutExpired:
-            raise RuntimeError(f"CoACD took longer than {timeout_s:g} s") from None
-        if proc.returncode != 0 or not dst.is_file():
-            tail = (proc.stderr or "").strip().splitlines()[-1:] or [f"exit status {proc.returncode}"]
-            raise RuntimeError(f"CoACD failed: {tail[0]}")
-        with np.load(dst) as data:
-            hulls = [data[f"hull_{k}"] for k in range(len(data.files))]
+    src = folder / "in.npz"
+    np.savez(src, vertices=vertices, faces=faces)
+    return subprocess.Popen([sys.executable, "-c", _COACD_CHILD, str(src), str(folder / "out.npz"),
+                             json.dumps(params)], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+
+
+def _finish_coacd(proc, folder: Path, timeout_s: float) -> list[np.ndarray]:
+    """The child's hulls, waiting at most ``timeout_s`` (then it is killed)."""
+    import subprocess
+
+    try:
+        _, stderr = proc.communicate(timeout=max(timeout_s, 0.0))
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        proc.communicate()
+        raise RuntimeError(f"CoACD took longer than {timeout_s:.3g} s") from None
+    dst = folder / "out.npz"
+    if proc.returncode != 0 or not dst.is_file():
+        tail = (stderr or "").strip().splitlines()[-1:] or [f"exit status {proc.returncode}"]
+        raise RuntimeError(f"CoACD failed: {tail[0]}")
+    with np.load(dst) as data:
+        hulls = [data[f"hull_{k}"] for k in range(len(data.files))]
     hulls = [h for h in hulls if len(h) >= 4]
     if not hulls:
         raise RuntimeError("CoACD returned no convex pieces")
     return hulls
+
+
+def _run_coacd(vertices: np.ndarray, faces: np.ndarray, max_hulls: int,
+               timeout_s: float = COACD_TIMEOUT_S) -> list[np.ndarray]:
+    """The reference decomposition (COACD_PARAMS) in a child process."""
+    params = dict(COACD_PARAMS, max_convex_hull=int(max_hulls))
+    with tempfile.TemporaryDirectory(prefix="genhoi-coacd-") as tmp:
+        proc = _start_coacd(vertices, faces, params, Path(tmp))
+        return _finish_coacd(proc, Path(tmp), timeout_s)
 
 
 def _clip_hulls(hulls: list[np.ndarray], lo: np.ndarray, hi: np.ndarray) -> list[np.ndarray]:
@@ -347,20 +372,78 @@ def _clip_hulls(hulls: list[np.ndarray], lo: np.ndarray, hi: np.ndarray) -> list
     return out
 
 
-def convex_decomposition(mesh, *, max_hulls: int = DEFAULT_MAX_HULLS,
-                         timeout_s: float = COACD_TIMEOUT_S) -> tuple[tuple[np.ndarray, ...], str]:
+def _axis_split(vertices: np.ndarray, faces: np.ndarray, max_hulls: int, closed: bool) -> list[np.ndarray]:
+    from genhoi_core.simulation.axis_split import axis_split_hulls
+
+    return axis_split_hulls(vertices, faces, max_hulls=max_hulls, threshold=COACD_THRESHOLD, closed=closed)
+
+
+def _auto_decomposition(vertices: np.ndarray, faces: np.ndarray, max_hulls: int, budget_s: float,
+                        closed: bool) -> tuple[list[np.ndarray], str]:
+    """Bounded CoACD in a child process, racing the axis split computed here meanwhile."""
+    import time
+
+    deadline = time.monotonic() + budget_s
+    with tempfile.TemporaryDirectory(prefix="genhoi-coacd-") as tmp:
+        proc = _start_coacd(vertices, faces, dict(COACD_PARAMS, max_convex_hull=int(max_hulls)), Path(tmp))
+        try:
+            split = _axis_split(vertices, faces, max_hulls, closed)
+        except BaseException:
+            proc.kill()
+            proc.communicate()
+            raise
+        try:
+            hulls = _finish_coacd(proc, Path(tmp), deadline - time.monotonic())
+            return _clip_hulls(hulls, vertices.min(0), vertices.max(0)), "coacd"
+        except RuntimeError:  # over budget, crashed or empty: the split is ready
+            return split, "axis_split"
+
+
+def _settings_key(method: str, max_hulls: int, budget_s: float) -> str:
+    settings = dict(COACD_PARAMS, max_convex_hull=int(max_hulls), clip="bbox")  # genhoi 0.1's key: "reference"
+    if method != "reference":
+        settings.update(method=method, budget_s=float(budget_s) if method == "auto" else None)
+    return hashlib.sha256(json.dumps(settings, sort_keys=True).encode()).hexdigest()[:12]
+
+
+def _load_cached(path: Path, default_how: str) -> tuple[tuple[np.ndarray, ...], str] | None:
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            hulls = tuple(data[k] for k in sorted((k for k in data.files if k.startswith("hull_")),
+                                                  key=lambda k: int(k[5:])))
+            how = str(data["method"]) if "method" in data.files else default_how
+    except (OSError, ValueError, KeyError):
+        return None  # a corrupt cache entry is recomputed
+    if not hulls or any(h.ndim != 2 or h.shape[1] != 3 or len(h) < 4 for h in hulls):
+        return None
+    return hulls, how
+
+
+def convex_decomposition(mesh, *, max_hulls: int = DEFAULT_MAX_HULLS, method: str = "auto",
+                         budget_s: float = DECOMPOSITION_BUDGET_S) -> tuple[tuple[np.ndarray, ...], str]:
     """Convex pieces (vertex arrays, canonical frame) for collision, and how they were made.
 
     A closed mesh whose volume is at least CONVEX_VOLUME_RATIO of its hull's is
-    used as one hull. Others go through CoACD (at most ``max_hulls`` pieces; in a
-    child process, at most ``timeout_s`` seconds), whose pieces are clipped to the
-    mesh's bounding box (CoACD hulls may bulge a few mm past the surface, which would
-    lift an object off the floor), and cached by the mesh's sha256 under
-    :func:`cache_dir`. If CoACD fails or times out, the convex hull is used with a
-    warning (collisions then fill the object's concavities).
+    used as one hull ("convex"). Otherwise, by ``method``:
+
+    * ``"auto"`` (default): CoACD with COACD_PARAMS in a child process, given
+      ``budget_s`` seconds; meanwhile the axis split (``axis_split.py``) is computed,
+      and it is the answer when CoACD is late or fails ("coacd" or "axis_split");
+    * ``"reference"``: CoACD with COACD_PARAMS and up to COACD_TIMEOUT_S (the
+      decomposition of genhoi 0.1; "coacd"), the convex hull with a warning if it
+      fails ("convex_hull_fallback");
+    * ``"axis_split"``: the axis split alone.
+
+    CoACD pieces are clipped to the mesh's bounding box (they may bulge a few mm past
+    the surface, which would lift an object off the floor). Results are cached by the
+    mesh's sha256 and the settings under :func:`cache_dir`.
     """
     import trimesh
 
+    if method not in DECOMPOSITION_METHODS:
+        raise GenHOIError(f"unknown decomposition method {method!r}; valid: {', '.join(DECOMPOSITION_METHODS)}")
+    if not (isinstance(budget_s, (int, float)) and math.isfinite(budget_s) and budget_s >= 0):
+        raise GenHOIError(f"decomposition budget must be a number of seconds >= 0, got {budget_s!r}")
     vertices, faces = _mesh_arrays(mesh)
     tm = trimesh.Trimesh(vertices, faces, process=False)
     try:
@@ -370,33 +453,34 @@ def convex_decomposition(mesh, *, max_hulls: int = DEFAULT_MAX_HULLS,
     hull_vertices = np.asarray(hull.vertices, np.float64)
     if hull.volume <= 0:
         raise MeshError("the object mesh has zero volume (flat?)")
-    # Only a closed mesh has a volume to compare with its hull's; open meshes go to CoACD.
+    # Only a closed mesh has a volume to compare with its hull's; open meshes are decomposed.
     watertight = bool(getattr(mesh, "is_watertight", tm.is_watertight))
     if watertight and abs(float(tm.volume)) >= CONVEX_VOLUME_RATIO * hull.volume:
         return (hull_vertices,), "convex"
-    key = _mesh_sha256(mesh, vertices, faces)
-    settings = hashlib.sha256(json.dumps(dict(COACD_PARAMS, max_convex_hull=int(max_hulls), clip="bbox"),
-                                         sort_keys=True).encode()).hexdigest()[:12]
-    path = cache_dir() / f"{key}_{settings}.npz"
+    path = cache_dir() / f"{_mesh_sha256(mesh, vertices, faces)}_{_settings_key(method, max_hulls, budget_s)}.npz"
     if path.is_file():
+        cached = _load_cached(path, "coacd")
+        if cached is not None:
+            return cached
+    if method == "axis_split":
+        hulls, how = _axis_split(vertices, faces, max_hulls, watertight), "axis_split"
+    elif method == "auto":
+        hulls, how = _auto_decomposition(vertices, faces, max_hulls, float(budget_s), watertight)
+    else:
         try:
-            with np.load(path, allow_pickle=False) as data:
-                return tuple(data[f"hull_{k}"] for k in range(len(data.files))), "coacd"
-        except (OSError, ValueError, KeyError):
-            pass  # a corrupt cache entry is recomputed
-    try:
-        hulls = _clip_hulls(_run_coacd(vertices, faces, max_hulls, timeout_s), vertices.min(0), vertices.max(0))
-    except Exception as err:  # noqa: BLE001 - any CoACD failure falls back, loudly
-        warnings.warn(f"CoACD convex decomposition failed ({err}); using the convex hull, which fills the "
-                      "object's concavities", RuntimeWarning, stacklevel=2)
-        return (hull_vertices,), "convex_hull_fallback"
+            hulls = _clip_hulls(_run_coacd(vertices, faces, max_hulls), vertices.min(0), vertices.max(0))
+            how = "coacd"
+        except Exception as err:  # noqa: BLE001 - any CoACD failure falls back, loudly
+            warnings.warn(f"CoACD convex decomposition failed ({err}); using the convex hull, which fills the "
+                          "object's concavities", RuntimeWarning, stacklevel=2)
+            return (hull_vertices,), "convex_hull_fallback"
     try:
         tmp = path.with_suffix(f".{os.getpid()}.tmp.npz")
-        np.savez(tmp, **{f"hull_{k}": h for k, h in enumerate(hulls)})
+        np.savez(tmp, method=np.array(how), **{f"hull_{k}": h for k, h in enumerate(hulls)})
         os.replace(tmp, path)
     except OSError:
         pass  # caching is an optimisation only
-    return tuple(hulls), "coacd"
+    return tuple(hulls), how
 
 
 _CACHE_LOCK = threading.Lock()  # the in-process caches below may be used from several threads (ROS executors)
@@ -404,21 +488,22 @@ _PHYSICS_CACHE: "dict[tuple, ObjectPhysics]" = {}
 _PHYSICS_CACHE_SIZE = 32  # objects kept in memory (a node checks many sequences of few objects)
 
 
-def object_physics(mesh, *, density_kg_m3: float = DEFAULT_DENSITY_KG_M3,
-                   max_hulls: int = DEFAULT_MAX_HULLS) -> ObjectPhysics:
+def object_physics(mesh, *, density_kg_m3: float = DEFAULT_DENSITY_KG_M3, max_hulls: int = DEFAULT_MAX_HULLS,
+                   decomposition: str = "auto") -> ObjectPhysics:
     """Hulls, mass (volume x density), centre of mass and inertia of an object mesh.
 
-    Results are memoised in-process by (mesh sha256, density, max_hulls), on top of
+    ``decomposition`` is the ``method`` of :func:`convex_decomposition`. Results are
+    memoised in-process by (mesh sha256, density, max_hulls, decomposition), on top of
     the on-disk cache of the convex decomposition.
     """
     if not (isinstance(density_kg_m3, (int, float)) and math.isfinite(density_kg_m3) and density_kg_m3 > 0):
         raise GenHOIError(f"density must be a positive number of kg/m^3, got {density_kg_m3!r}")
     vertices, faces = _mesh_arrays(mesh)
-    key = (_mesh_sha256(mesh, vertices, faces), float(density_kg_m3), int(max_hulls))
+    key = (_mesh_sha256(mesh, vertices, faces), float(density_kg_m3), int(max_hulls), decomposition)
     with _CACHE_LOCK:
         cached = _PHYSICS_CACHE.get(key)
     if cached is None:
-        cached = _object_physics(mesh, vertices, faces, float(density_kg_m3), int(max_hulls))
+        cached = _object_physics(mesh, vertices, faces, float(density_kg_m3), int(max_hulls), decomposition)
         with _CACHE_LOCK:
             while len(_PHYSICS_CACHE) >= _PHYSICS_CACHE_SIZE:
                 _PHYSICS_CACHE.pop(next(iter(_PHYSICS_CACHE)))
@@ -426,10 +511,10 @@ def object_physics(mesh, *, density_kg_m3: float = DEFAULT_DENSITY_KG_M3,
     return cached
 
 
-def _object_physics(mesh, vertices, faces, density_kg_m3: float, max_hulls: int) -> ObjectPhysics:
+def _object_physics(mesh, vertices, faces, density_kg_m3: float, max_hulls: int, method: str) -> ObjectPhysics:
     import trimesh
 
-    hulls, how = convex_decomposition(mesh, max_hulls=max_hulls)
+    hulls, how = convex_decomposition(mesh, max_hulls=max_hulls, method=method)
     tm = trimesh.Trimesh(vertices, faces, process=False)
     solid = tm if tm.is_watertight and tm.volume > 0 else tm.convex_hull
     volume = float(getattr(mesh, "volume", solid.volume))
@@ -618,11 +703,11 @@ def human_pose_arrays(seq) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 
 def build_model(seq, *, mesh=None, density_kg_m3: float = DEFAULT_DENSITY_KG_M3,
-                max_hulls: int = DEFAULT_MAX_HULLS, timestep: float = 0.002,
+                max_hulls: int = DEFAULT_MAX_HULLS, decomposition: str = "auto", timestep: float = 0.002,
                 grasp_solref: tuple[float, float] = (0.01, 1.0)) -> SimModel:
     """The :class:`SimModel` of ``seq`` (its rest_offsets; ``mesh`` or ``seq.object_mesh``)."""
     mesh = seq.object_mesh if mesh is None else mesh
     if mesh is None:
         raise GenHOIError("the sequence has no object mesh; pass mesh= (an ObjectMesh)")
-    physics = object_physics(mesh, density_kg_m3=density_kg_m3, max_hulls=max_hulls)
+    physics = object_physics(mesh, density_kg_m3=density_kg_m3, max_hulls=max_hulls, decomposition=decomposition)
     return SimModel(seq.rest_offsets, physics, timestep=timestep, grasp_solref=grasp_solref)

@@ -100,7 +100,8 @@ class SimSettings:
     """How the object is modelled and simulated (not limits of the verdict)."""
 
     density_kg_m3: float = sim_model.DEFAULT_DENSITY_KG_M3  # object mass = volume x density
-    max_convex_hulls: int = sim_model.DEFAULT_MAX_HULLS  # CoACD cap
+    max_convex_hulls: int = sim_model.DEFAULT_MAX_HULLS  # cap on the object's convex pieces
+    decomposition: str = "auto"  # convex_decomposition method: "auto", "reference" (slow CoACD) or "axis_split"
     max_timestep_s: float = 1.0 / 240.0  # physics step <= this; sub-steps per frame = ceil(frame period / this)
     grasp_assist: bool = True  # the contact-gated grasp constraint (see module docstring)
     grasp_solref: tuple[float, float] = (0.01, 1.0)  # weld stiffness: time constant (s, >= 2 x step), damping
@@ -113,6 +114,9 @@ class SimSettings:
             raise GenHOIError(f"max_timestep_s must be in [1e-5, 0.05] s, got {self.max_timestep_s!r}")
         if int(self.max_convex_hulls) < 1:
             raise GenHOIError("max_convex_hulls must be >= 1")
+        if self.decomposition not in sim_model.DECOMPOSITION_METHODS:
+            raise GenHOIError(f"decomposition must be one of {', '.join(sim_model.DECOMPOSITION_METHODS)}, "
+                              f"got {self.decomposition!r}")
 
 
 # ----------------------------------------------------------------------------- the report
@@ -517,7 +521,8 @@ def check_plausibility_with_trace(seq, *, thresholds: PlausibilityThresholds | N
     settings = settings or SimSettings()
     start = time.perf_counter()
     sim = sim_model.build_model(seq, mesh=mesh, density_kg_m3=settings.density_kg_m3,
-                                max_hulls=int(settings.max_convex_hulls), timestep=settings.max_timestep_s,
+                                max_hulls=int(settings.max_convex_hulls), decomposition=settings.decomposition,
+                                timestep=settings.max_timestep_s,
                                 grasp_solref=tuple(settings.grasp_solref))
     t_build = time.perf_counter()
     human = sim_model.human_pose_arrays(seq)
