@@ -55,25 +55,44 @@ def add_parser(subparsers) -> None:
 
 
 class _StageProgress:
-    """One progress bar per pipeline stage (motion prior, keyframes, diffusion...)."""
+    """Progress of the pipeline stages (motion prior, keyframes, diffusion...) on ``stream``.
 
-    def __init__(self, tqdm):
-        self._tqdm = tqdm
+    On a terminal: one tqdm bar per stage, replaced by the next. Elsewhere (a log
+    file, a pipe, CI): no bars -- their carriage-return redraws would write a
+    fragment per step -- but one line per finished stage with its wall time.
+    """
+
+    def __init__(self, *, stream=None):
+        self._stream = stream if stream is not None else sys.stderr
+        isatty = getattr(self._stream, "isatty", None)
+        self._tty = bool(isatty and isatty())
         self._bar = None
         self._stage = None
+        self._started = 0.0
+        self._steps = 0
 
     def __call__(self, stage: str, step: int, total: int) -> None:
-        if stage != self._stage or self._bar is None:
+        if stage != self._stage:
             self.close()
-            self._stage = stage
-            self._bar = self._tqdm(total=max(total, 1), desc=stage, unit="step", file=sys.stderr, leave=False)
-        self._bar.n = min(step + 1, self._bar.total)
-        self._bar.refresh()
+            self._stage, self._started = stage, time.perf_counter()
+            if self._tty:
+                from tqdm import tqdm
+
+                self._bar = tqdm(total=max(total, 1), desc=stage, unit="step", file=self._stream, leave=False)
+        self._steps = max(self._steps, min(step + 1, max(total, 1)))
+        if self._bar is not None:
+            self._bar.n = min(step + 1, self._bar.total)
+            self._bar.refresh()
 
     def close(self) -> None:
+        """End the current stage (its bar, or its log line)."""
         if self._bar is not None:
             self._bar.close()
             self._bar = None
+        elif self._stage is not None:
+            print(f"genhoi generate: {self._stage} {time.perf_counter() - self._started:.2f} s "
+                  f"({self._steps} steps)", file=self._stream, flush=True)
+        self._stage, self._steps = None, 0
 
 
 def _load_motion(path: str):
@@ -119,8 +138,6 @@ def _prepare_out(out: str, *, overwrite: bool) -> Path:
 
 
 def run(args) -> int:
-    from tqdm import tqdm
-
     from genhoi_core.geometry.mesh import ObjectMesh
     from genhoi_core.metrics import evaluate_sequence
     from genhoi_core.models.guidance import GuidanceConfig
@@ -138,7 +155,7 @@ def run(args) -> int:
         started = time.perf_counter()
         pipeline = GenHOIPipeline.from_pretrained(args.weights, device=str(device))
         load_s = time.perf_counter() - started
-        progress = _StageProgress(tqdm)
+        progress = _StageProgress()
         result = pipeline.generate(args.text, mesh, motion=motion, motion_source=args.motion_source,
                                    num_frames=args.frames, seed=args.seed, sampler=sampler, callback=progress,
                                    candidates=args.candidates, finishing=not args.no_finishing,
