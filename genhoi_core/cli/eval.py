@@ -5,6 +5,8 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+from genhoi_core.fileio import atomic_write_text
+
 _SPLIT_HELP = "held-out dataset dirs as NAME=DIR (e.g. unseen=data/test_unseen); repeatable"
 
 
@@ -141,8 +143,8 @@ def _anchornet(args) -> int:
     if args.out:
         out = Path(args.out)
         out.mkdir(parents=True, exist_ok=True)
-        (out / "anchornet.json").write_text(json.dumps(results, indent=2))
-        (out / "anchornet.md").write_text(table)
+        atomic_write_text(out / "anchornet.json", json.dumps(results, indent=2))
+        atomic_write_text(out / "anchornet.md", table)
     return 0
 
 
@@ -209,6 +211,6 @@ def _generation(args) -> int:
     if args.out:
         out = Path(args.out)
         out.mkdir(parents=True, exist_ok=True)
-        (out / "generation.json").write_text(json.dumps(results, indent=2, default=float))
-        (out / "generation.md").write_text(table)
+        atomic_write_text(out / "generation.json", json.dumps(results, indent=2, default=float))
+        atomic_write_text(out / "generation.md", table)
     return 0

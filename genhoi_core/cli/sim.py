@@ -11,8 +11,6 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from genhoi_core.errors import GenHOIError
-
 _DESCRIPTION = """\
 Replay an HOI sequence (.npz written by HOISequence.save_npz, with its object mesh)
 in MuJoCo and report its physical plausibility: human-object penetration, floor
@@ -58,10 +56,9 @@ def run_check(args) -> int:
     print(f"{args.sequence}: {seq.num_frames} frames at {seq.fps:g} Hz, text {seq.text!r}")
     print(report.summary())
     if args.json is not None:
-        try:
-            Path(args.json).write_text(report.to_json(indent=2) + "\n")
-        except OSError as err:
-            raise GenHOIError(f"cannot write {args.json}: {err.strerror or err}") from None
+        from genhoi_core.fileio import atomic_write_text
+
+        atomic_write_text(args.json, report.to_json(indent=2) + "\n")  # OutputError (exit 2) when it cannot
         print(f"report written to {args.json}")
     if args.video is not None:
         from genhoi_core.simulation.render import render_video
