@@ -374,14 +374,19 @@ class ScriptBuilder:
             raise PlanError("no one-hand grasp")
         return g
 
-    def lifted_pose(self, t, *, height_range, toward=(0.0, 0.1), hand_max=1.25, clear_legs=False):
-        """Object pose lifted from its floor pose at frame t (rigid translation up/toward the body)."""
+    def lifted_pose(self, t, *, height_range, toward=(0.0, 0.1), hand_max=1.25, clear_legs=False, min_lift=0.0):
+        """Object pose lifted from its floor pose at frame t (rigid translation up/toward the body).
+
+        PlanError when the hand and face limits leave less than ``min_lift`` (m) of lift.
+        """
         pos, rot = self.obj_pos[t], self.obj_rot[t]
         lift = float(self.rng.uniform(*height_range))
         grasp_z = self._max_grasp_z
         lift = min(lift, hand_max - grasp_z)
         top = float((self.obj.vertices @ rot.T)[:, 2].max() + pos[2])
         lift = min(lift, TOP_MAX - top)  # keep tall objects (lamps) below the face
+        if lift < min_lift:
+            raise PlanError(f"the object can be lifted only {lift:.2f} m (< {min_lift}) below the face")
         lift = max(lift, 0.06)
         pull = float(self.rng.uniform(*toward))
         fwd = np.array([np.cos(self.yaw[t]), np.sin(self.yaw[t]), 0.0])

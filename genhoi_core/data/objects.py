@@ -259,8 +259,9 @@ class LibraryObject:
     def __post_init__(self):
         from genhoi_core.data.types import get_type, interaction_names
 
-        extra = tuple(n for n in interaction_names() if n not in self.base_interactions and get_type(n).supports(self))
-        self.interactions = tuple(self.base_interactions) + extra
+        # base types first, in the category table's order (the generator draws by index into this)
+        order = tuple(self.base_interactions) + tuple(n for n in interaction_names() if n not in self.base_interactions)
+        self.interactions = tuple(n for n in order if get_type(n).supports(self))
 
     @property
     def vertices(self) -> np.ndarray:

@@ -197,3 +197,20 @@ def _dbscan_1d(values: np.ndarray, *, eps: float, min_samples: int) -> np.ndarra
     labels = np.empty(n, dtype=int)
     labels[order] = labels_sorted
     return labels
+
+
+def object_rotation_error_symmetric(pred_rot, gt_rot, group) -> float:
+    """Symmetry-aware O_obj: per frame ``min_S ||I - R_pred (R_gt S)^T||_F`` over the object's
+    symmetry group ``group`` (``(G, 3, 3)``, object frame, e.g. from
+    :func:`genhoi_core.metrics.symmetry.symmetry_group`), averaged over frames (unitless).
+
+    ``R_gt S`` poses the object exactly as ``R_gt`` does, so this is O_obj against the closest of
+    the indistinguishable ground truths; with ``group = [I]`` it equals :func:`object_rotation_error`.
+    """
+    pred, gt = _pair(pred_rot, gt_rot, (3, 3), "object rotations")
+    group = np.asarray(group, dtype=np.float64)
+    if group.ndim != 3 or group.shape[1:] != (3, 3) or len(group) < 1:
+        raise GenHOIError(f"symmetry group must have shape (G>=1, 3, 3), got {group.shape}")
+    gt_sym = np.einsum("tij,gjk->tgik", gt, group)  # (T, G, 3, 3)
+    diff = np.einsum("tij,tgkj->tgik", pred, gt_sym)  # R_pred (R_gt S)^T
+    return float(np.linalg.norm(np.eye(3) - diff, axis=(2, 3)).min(axis=1).mean())

@@ -15,7 +15,8 @@ from importlib import import_module
 from genhoi_core.data.types.base import InteractionType
 from genhoi_core.errors import GenHOIError
 
-_MODULES = ("lift_put_down", "lift_carry", "push", "pull", "pick_place", "rotate")
+_MODULES = ("lift_put_down", "lift_carry", "push", "pull", "pick_place", "rotate",  # the first six
+            "lift_overhead", "tip_over", "carry_one_hand", "drag_one_hand")
 _REGISTRY: dict[str, InteractionType] = {}
 
 

@@ -13,7 +13,8 @@ new type is one module under ``genhoi_core/data/types/`` plus one line in
   did what the text asked (:mod:`genhoi_core.metrics.compliance`);
 * ``prototypes``: script-parameter sets whose texts (with a generic noun) form
   the type's paraphrase set, which the compliance metric matches a free text
-  against through the text encoder.
+  against through the text encoder; ``phrases`` add short, free paraphrases with
+  more verbs (``{o}`` is the noun) that a user might type instead.
 """
 
 from __future__ import annotations
@@ -33,6 +34,7 @@ class InteractionType:
     supports: Callable  # (LibraryObject) -> bool
     compliance: Callable  # (HOISequence) -> metrics.compliance.ComplianceCheck
     prototypes: tuple = field(default_factory=lambda: ({},))  # params dicts for the paraphrase set
+    phrases: tuple = ()  # short free paraphrases, "{o}" for the noun; paraphrase set only, not sequence texts
     in_training: bool = True  # drawn by generate_sequence(interaction=None) / genhoi data build
 
     def prototype_texts(self) -> list[str]:
@@ -41,6 +43,7 @@ class InteractionType:
         for params in self.prototypes:
             for noun in GENERIC_NOUNS:
                 out += self.texts(noun, noun, params)
+        out += [phrase.format(o=noun) for phrase in self.phrases for noun in GENERIC_NOUNS]
         return list(dict.fromkeys(out))
 
 
@@ -54,3 +57,11 @@ def turn_word(turn: float) -> str | None:
 def base_affordance(name: str) -> Callable:
     """``supports`` of the first six types: the object library's own per-category table lists them."""
     return lambda obj: name in obj.base_interactions
+
+
+def liftable(name: str) -> Callable:
+    """``base_affordance`` for the lifting types, less objects too tall to lift LIFT_MIN_M below the face."""
+    from genhoi_core.data.interactions import TOP_MAX
+    from genhoi_core.metrics.compliance import LIFT_MIN_M
+
+    return lambda obj: name in obj.base_interactions and float(obj.extent[2]) + LIFT_MIN_M <= TOP_MAX

@@ -6,7 +6,7 @@ import numpy as np
 
 from genhoi_core.data.interactions import (arc_path, floor_pose, _frames, _grasp_z,
                                            PlanError, REACH_FRAMES, Script, ScriptBuilder, TALL_OBJECT)
-from genhoi_core.data.types.base import InteractionType, base_affordance, turn_word
+from genhoi_core.data.types.base import InteractionType, liftable, turn_word
 from genhoi_core.metrics import compliance as C
 
 
@@ -25,9 +25,10 @@ def script(obj, limbs, rng, T) -> Script:
     t_up, t_top = c0 + 2, c0 + 2 + lift_n
     tall = obj.extent[2] > TALL_OBJECT
     if tall:  # chairs, tables, bins: carried a little off the floor, a bit away from the legs
-        lifted = b.lifted_pose(c0, height_range=(0.15, 0.3), toward=(-0.12, -0.04))
+        lifted = b.lifted_pose(c0, height_range=(0.15, 0.3), toward=(-0.12, -0.04), min_lift=C.LIFT_MIN_M)
     else:
-        lifted = b.lifted_pose(c0, height_range=(0.4, 0.75), toward=(0.0, 0.1), clear_legs=True)
+        lifted = b.lifted_pose(c0, height_range=(0.4, 0.75), toward=(0.0, 0.1), clear_legs=True,
+                               min_lift=C.LIFT_MIN_M)
     b.move_object(t_up, t_top, lifted[0])
     put_down = rng.random() < 0.6
     down_n = int(rng.integers(16, 22)) if put_down else 0
@@ -81,5 +82,11 @@ def texts(o, o2, params) -> list[str]:
 
 TYPE = InteractionType(
     name="lift_carry", summary=__doc__.split(": ", 1)[1], script=script, texts=texts,
-    supports=base_affordance("lift_carry"), compliance=C.all_of(C.lifted(), C.carried()),
-    prototypes=({"turn": 0.0}, {"turn": 1.0, "put_down": True}, {"turn": -1.0}))
+    supports=liftable("lift_carry"), compliance=C.all_of(C.lifted(), C.carried()),
+    prototypes=({"turn": 0.0}, {"turn": 0.0, "put_down": True}, {"turn": 1.0, "put_down": True},
+                {"turn": -1.0}),
+    phrases=(
+        "Carry the {o}.",
+        "Carry the {o} somewhere else.",
+        "Take the {o} and walk away with it.",
+        "Walk while holding the {o}."))

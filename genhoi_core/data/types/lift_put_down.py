@@ -6,7 +6,7 @@ import numpy as np
 
 from genhoi_core.data.interactions import (_frames, _grasp_z, PlanError, REACH_FRAMES,
                                            Script, ScriptBuilder, TALL_OBJECT)
-from genhoi_core.data.types.base import InteractionType, base_affordance
+from genhoi_core.data.types.base import InteractionType, liftable
 from genhoi_core.metrics import compliance as C
 
 
@@ -33,7 +33,7 @@ def script(obj, limbs, rng, T) -> Script:
     t_down1 = t_down0 + down_n
     c1 = t_down1 + 1
     tall = obj.extent[2] > TALL_OBJECT
-    lifted = b.lifted_pose(c0, height_range=(0.12, 0.3) if tall else (0.3, 0.7))
+    lifted = b.lifted_pose(c0, height_range=(C.LIFT_MIN_M, 0.3) if tall else (0.3, 0.7), min_lift=C.LIFT_MIN_M)
     b.move_object(t_up, t_top, lifted[0])
     # put down: same spot, or shifted a little in the body frame
     shift = rng.uniform(-0.06, 0.06, 2) if rng.random() < 0.5 else np.zeros(2)
@@ -56,5 +56,10 @@ def texts(o, o2, params) -> list[str]:
 
 TYPE = InteractionType(
     name="lift_put_down", summary=__doc__.split(": ", 1)[1], script=script, texts=texts,
-    supports=base_affordance("lift_put_down"), compliance=C.all_of(C.lifted(), C.ends_on_floor()),
-    prototypes=({}, {"walk_in": True}))
+    supports=liftable("lift_put_down"), compliance=C.all_of(C.lifted(), C.ends_on_floor()),
+    prototypes=({}, {"walk_in": True}),
+    phrases=(
+        "Lift the {o} and put it down.",
+        "Raise the {o} and set it back on the floor.",
+        "Pick the {o} up off the floor and put it back.",
+        "Lift the {o} up and lower it again."))

@@ -75,4 +75,9 @@ def texts(o, o2, params) -> list[str]:
 TYPE = InteractionType(
     name="pick_place", summary=__doc__.split(": ", 1)[1], script=script, texts=texts,
     supports=base_affordance("pick_place"), compliance=C.all_of(C.lifted(), C.ends_on_floor(), C.displaced()),
-    prototypes=({"hand": "left", "direction": "left"}, {"hand": "right", "direction": "forward"}))
+    prototypes=({"hand": "left", "direction": "left"}, {"hand": "right", "direction": "forward"}),
+    phrases=(
+        "Move the {o} with one hand.",
+        "Pick up the {o} with one hand and put it elsewhere.",
+        "Use one hand to move the {o} to the side.",
+        "Relocate the {o} a little with one hand."))

@@ -52,4 +52,9 @@ def texts(o, o2, params) -> list[str]:
 TYPE = InteractionType(
     name="pull", summary=__doc__.split(": ", 1)[1], script=script, texts=texts,
     supports=base_affordance("pull"), compliance=C.all_of(C.slid_on_floor(), C.moved_toward_body()),
-    prototypes=({"turn": 0.0}, {"turn": 0.4}))
+    prototypes=({"turn": 0.0}, {"turn": 0.4}),
+    phrases=(
+        "Pull the {o}.",
+        "Drag the {o} toward you.",
+        "Haul the {o} back toward yourself.",
+        "Pull the {o} back along the floor."))

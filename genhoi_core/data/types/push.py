@@ -45,4 +45,9 @@ def texts(o, o2, params) -> list[str]:
 TYPE = InteractionType(
     name="push", summary=__doc__.split(": ", 1)[1], script=script, texts=texts,
     supports=base_affordance("push"), compliance=C.all_of(C.slid_on_floor(), C.moved_away_from_body()),
-    prototypes=({"turn": 0.0}, {"turn": 0.4}))
+    prototypes=({"turn": 0.0}, {"turn": 0.4}),
+    phrases=(
+        "Push the {o}.",
+        "Shove the {o} away from you.",
+        "Slide the {o} across the floor.",
+        "Push the {o} away."))

@@ -9,6 +9,8 @@ from genhoi_core.data.interactions import _frames, min_jerk, PlanError, REACH_FR
 from genhoi_core.data.types.base import InteractionType, base_affordance
 from genhoi_core.metrics import compliance as C
 
+_MIN_TURN = np.radians(C.TURN_MIN_DEG) + 0.03  # rad
+
 
 def script(obj, limbs, rng, T) -> Script:
     b = ScriptBuilder(obj, limbs, rng, T)
@@ -20,7 +22,8 @@ def script(obj, limbs, rng, T) -> Script:
     t_arrive = b.walk_in(max_frames=_frames(T, 30), prob=0.4, max_dist=1.0)
     c0 = t_arrive + reach + int(rng.integers(0, 4))
     grasps = b.two_hand_grasp(c0, style, spec.two_hand_band)
-    angle = float(rng.uniform(0.5, 1.3)) * (1 if rng.random() < 0.5 else -1)
+    # at least the compliance rule's 30 degrees, with a margin (the draw's low end is 28.6 degrees)
+    angle = max(float(rng.uniform(0.5, 1.3)), _MIN_TURN) * (1 if rng.random() < 0.5 else -1)
     r0 = c0 + 3
     r1 = min(T - 18, r0 + int(rng.integers(35, 55)))
     if r1 - r0 < 25:
@@ -62,4 +65,9 @@ def texts(o, o2, params) -> list[str]:
 TYPE = InteractionType(
     name="rotate", summary=__doc__.split(": ", 1)[1], script=script, texts=texts,
     supports=base_affordance("rotate"), compliance=C.all_of(C.turned(), C.stays_on_floor()),
-    prototypes=({"angle": 1.0}, {"angle": -0.8}))
+    prototypes=({"angle": 1.0}, {"angle": -0.8}),
+    phrases=(
+        "Rotate the {o}.",
+        "Spin the {o} around on the floor.",
+        "Turn the {o} in place.",
+        "Twist the {o} around without lifting it."))
