@@ -296,3 +296,56 @@ def test_vertex_count_is_bounded_before_conversion():
 def test_vertices_without_faces_is_an_empty_mesh_error():
     with pytest.raises(EmptyMeshError, match="no faces"):
         ObjectMesh.from_arrays(np.eye(3), None)
+
+
+# ----------------------------------------------------------------------------- decomposition cache
+
+def _ring():
+    import trimesh
+
+    ring = trimesh.creation.annulus(r_min=0.05, r_max=0.1, height=0.1)
+    return ObjectMesh.from_arrays(ring.vertices, ring.faces, name="ring")
+
+
+def test_decomposition_cache_is_private_and_verified(tmp_path, monkeypatch):
+    from genhoi_core.simulation import model as sim_model
+
+    base = tmp_path / "cache"
+    base.mkdir(mode=0o777)
+    os.chmod(base, 0o777)
+    monkeypatch.setenv("GENHOI_CACHE_DIR", str(base))
+    mesh = _ring()
+    hulls, how = sim_model.convex_decomposition(mesh, max_hulls=6, method="axis_split")
+    folder = sim_model.cache_dir()
+    assert folder == base / "coacd"
+    assert stat.S_IMODE(base.stat().st_mode) == 0o700 and stat.S_IMODE(folder.stat().st_mode) == 0o700
+    (entry,) = folder.glob(f"{mesh.sha256}_*.npz")
+
+    # a planted entry under the right name (other hulls, a consistent-looking file) is not trusted
+    fake = [np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1]], np.float64)]
+    np.savez(entry, method=np.array("coacd"), key=np.array("someone-else"), digest=np.array("0" * 64),
+             hull_0=fake[0])
+    again, how_again = sim_model.convex_decomposition(mesh, max_hulls=6, method="axis_split")
+    assert how_again == "axis_split" and len(again) == len(hulls)
+    assert all(np.array_equal(a, b) for a, b in zip(again, hulls))
+    # the recomputed entry replaced the planted one, and a flipped coordinate is noticed too
+    with np.load(entry) as data:
+        tampered = {k: data[k] for k in data.files}
+    tampered["hull_0"] = tampered["hull_0"] + 1.0
+    np.savez(entry, **tampered)
+    assert sim_model._load_cached(entry, entry.stem) is None
+
+
+def test_decomposition_cache_refuses_a_linked_folder(tmp_path, monkeypatch):
+    from genhoi_core.simulation import model as sim_model
+
+    elsewhere = tmp_path / "elsewhere"
+    elsewhere.mkdir()
+    base = tmp_path / "cache"
+    base.mkdir(mode=0o700)
+    (base / "coacd").symlink_to(elsewhere)
+    monkeypatch.setenv("GENHOI_CACHE_DIR", str(base))
+    folder = sim_model.cache_dir()
+    assert folder != base / "coacd" and (folder is None or folder.parent.name.startswith("genhoi-cache-"))
+    sim_model.convex_decomposition(_ring(), max_hulls=6, method="axis_split")
+    assert list(elsewhere.iterdir()) == []

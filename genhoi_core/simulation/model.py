@@ -42,6 +42,7 @@ import hashlib
 import json
 import math
 import os
+import stat
 import sys
 import tempfile
 import threading
@@ -55,6 +56,7 @@ import numpy as np
 
 from genhoi_core import body, rotations, skeleton
 from genhoi_core.errors import GenHOIError, MeshError
+from genhoi_core.fileio import atomic_open
 from genhoi_core.simulation.defaults import DEFAULT_DENSITY_KG_M3
 
 # ----------------------------------------------------------------------------- constants
@@ -271,19 +273,43 @@ def _mesh_sha256(mesh, vertices: np.ndarray, faces: np.ndarray) -> str:
     return h.hexdigest()
 
 
-def cache_dir() -> Path:
-    """Where convex decompositions are cached: ``$GENHOI_CACHE_DIR`` or ``~/.cache/genhoi``
-    (``coacd/`` inside), falling back to the system temp dir when that is not writable."""
-    root = Path(os.environ.get("GENHOI_CACHE_DIR") or Path.home() / ".cache" / "genhoi") / "coacd"
+_PRIVATE_DIR_MODE = 0o700  # the decomposition cache is readable and writable by its owner only
+
+
+def _private_dir(root: Path) -> Path | None:
+    """``root`` created (0700) or reused when it is a real folder owned by this user with no group/other
+    access; None otherwise (then nothing is cached: a planted entry could change a verdict)."""
     try:
-        root.mkdir(parents=True, exist_ok=True)
-        if os.access(root, os.W_OK):
-            return root
+        root.mkdir(mode=_PRIVATE_DIR_MODE, parents=True, exist_ok=True)
+        info = os.lstat(root)
     except OSError:
-        pass
-    fallback = Path(tempfile.gettempdir()) / "genhoi-cache" / "coacd"
-    fallback.mkdir(parents=True, exist_ok=True)
-    return fallback
+        return None
+    if not stat.S_ISDIR(info.st_mode) or info.st_uid != os.getuid():
+        return None
+    if stat.S_IMODE(info.st_mode) & 0o077:
+        try:
+            os.chmod(root, _PRIVATE_DIR_MODE)
+        except OSError:
+            return None
+    return root if os.access(root, os.W_OK) else None
+
+
+def cache_dir() -> Path | None:
+    """Where convex decompositions are cached: ``$GENHOI_CACHE_DIR`` or ``~/.cache/genhoi``
+    (``coacd/`` inside, private to the user), falling back to a per-user folder in the system
+    temp dir; None when neither is a private folder of this user (nothing is cached)."""
+    base = Path(os.environ.get("GENHOI_CACHE_DIR") or Path.home() / ".cache" / "genhoi")
+    for root in (base / "coacd", Path(tempfile.gettempdir()) / f"genhoi-cache-{os.getuid()}" / "coacd"):
+        if _private_dir(root.parent) is not None and _private_dir(root) is not None:
+            return root
+    return None
+
+
+def _hulls_digest(key: str, hulls) -> str:
+    h = hashlib.sha256(key.encode())
+    for hull in hulls:
+        h.update(np.ascontiguousarray(hull, "<f8").tobytes())
+    return h.hexdigest()
 
 
 # CoACD runs in a child process: it can take long on complex meshes and it can crash
@@ -406,16 +432,19 @@ def _settings_key(method: str, max_hulls: int, budget_s: float) -> str:
     return hashlib.sha256(json.dumps(settings, sort_keys=True).encode()).hexdigest()[:12]
 
 
-def _load_cached(path: Path, default_how: str) -> tuple[tuple[np.ndarray, ...], str] | None:
+def _load_cached(path: Path, key: str) -> tuple[tuple[np.ndarray, ...], str] | None:
+    """The entry at ``path`` when it is for ``key`` and its digest matches; None (recompute) otherwise."""
     try:
         with np.load(path, allow_pickle=False) as data:
             hulls = tuple(data[k] for k in sorted((k for k in data.files if k.startswith("hull_")),
                                                   key=lambda k: int(k[5:])))
-            how = str(data["method"]) if "method" in data.files else default_how
-    except (OSError, ValueError, KeyError):
-        return None  # a corrupt cache entry is recomputed
+            how, stored_key, digest = str(data["method"]), str(data["key"]), str(data["digest"])
+    except (OSError, ValueError, KeyError, EOFError):
+        return None  # a corrupt, truncated or old-format entry is recomputed
     if not hulls or any(h.ndim != 2 or h.shape[1] != 3 or len(h) < 4 for h in hulls):
         return None
+    if stored_key != key or digest != _hulls_digest(key, hulls):
+        return None  # an entry of another mesh, or modified: never trusted
     return hulls, how
 
 
@@ -457,9 +486,11 @@ def convex_decomposition(mesh, *, max_hulls: int = DEFAULT_MAX_HULLS, method: st
     watertight = bool(getattr(mesh, "is_watertight", tm.is_watertight))
     if watertight and abs(float(tm.volume)) >= CONVEX_VOLUME_RATIO * hull.volume:
         return (hull_vertices,), "convex"
-    path = cache_dir() / f"{_mesh_sha256(mesh, vertices, faces)}_{_settings_key(method, max_hulls, budget_s)}.npz"
-    if path.is_file():
-        cached = _load_cached(path, "coacd")
+    key = f"{_mesh_sha256(mesh, vertices, faces)}_{_settings_key(method, max_hulls, budget_s)}"
+    folder = cache_dir()
+    path = folder / f"{key}.npz" if folder is not None else None
+    if path is not None and path.is_file():
+        cached = _load_cached(path, key)
         if cached is not None:
             return cached
     if method == "axis_split":
@@ -474,12 +505,13 @@ def convex_decomposition(mesh, *, max_hulls: int = DEFAULT_MAX_HULLS, method: st
             warnings.warn(f"CoACD convex decomposition failed ({err}); using the convex hull, which fills the "
                           "object's concavities", RuntimeWarning, stacklevel=2)
             return (hull_vertices,), "convex_hull_fallback"
-    try:
-        tmp = path.with_suffix(f".{os.getpid()}.tmp.npz")
-        np.savez(tmp, method=np.array(how), **{f"hull_{k}": h for k, h in enumerate(hulls)})
-        os.replace(tmp, path)
-    except OSError:
-        pass  # caching is an optimisation only
+    if path is not None:
+        try:
+            with atomic_open(path) as stream:
+                np.savez(stream, method=np.array(how), key=np.array(key), digest=np.array(_hulls_digest(key, hulls)),
+                         **{f"hull_{k}": np.asarray(h, np.float64) for k, h in enumerate(hulls)})
+        except (OSError, GenHOIError):
+            pass  # caching is an optimisation only
     return tuple(hulls), how
 
 
