@@ -11,7 +11,10 @@
   without a match the trajectory's ``object_mesh_uri`` is read (restricted to
   ``mesh_roots``, see :mod:`genhoi_ros.mesh_uri`);
 * runs :func:`genhoi_core.simulation.check_plausibility` on a worker thread
-  (the executor keeps serving), then publishes ``~/report``
+  (the executor keeps serving), then publishes ``~/report``; the convex
+  decomposition of a mesh the node has not seen yet runs first on a second
+  worker, so trajectories of known meshes are checked meanwhile instead of
+  waiting behind it
   (genhoi_msgs/PlausibilityReport) and ``diagnostics`` (OK plausible, WARN
   implausible, ERROR not checkable);
 * no silent drops: up to :data:`QUEUE_DEPTH` trajectories wait for the checker;
@@ -42,7 +45,7 @@ from shape_msgs.msg import Mesh
 
 from genhoi_core.errors import GenHOIError
 from genhoi_core.geometry.mesh import DEFAULT_MAX_FACES, ObjectMesh
-from genhoi_core.simulation import check_plausibility
+from genhoi_core.simulation import check_plausibility, object_physics
 from genhoi_ros import mesh_uri
 from genhoi_ros import message_builders as mb
 from genhoi_ros import node_utils
@@ -99,6 +102,11 @@ class ReplayNode(Node):
         self._inbox: queue.Queue = queue.Queue()
         self._worker = threading.Thread(target=self._work, name="replay-check", daemon=True)
         self._worker.start()
+        # New meshes are decomposed here, off the checker's path (seconds for a concave mesh).
+        self._prepared: set[str] = set()  # sha256 of the meshes whose collision geometry is made
+        self._mesh_jobs: queue.Queue = queue.Queue()
+        self._mesh_worker = threading.Thread(target=self._prepare_meshes, name="replay-mesh", daemon=True)
+        self._mesh_worker.start()
         self.create_timer(STATUS_PERIOD_S, self._publish_status)
         self.get_logger().info(f"genhoi replay ready: checking {self.resolve_topic_name(self.params.trajectory_topic)}")
 
@@ -115,8 +123,11 @@ class ReplayNode(Node):
                 self._meshes.popitem(last=False)
             self._mesh_changed.notify_all()
 
+    def _waiting(self) -> int:
+        return self._inbox.qsize() + self._mesh_jobs.qsize()
+
     def _on_trajectory(self, msg: HOITrajectory):
-        if self._inbox.qsize() >= QUEUE_DEPTH:
+        if self._waiting() >= QUEUE_DEPTH:
             self._stats.refuse()
             self._report_error(msg.request_id, f"the replay node is busy ({QUEUE_DEPTH} trajectories waiting, the "
                                                "queue depth): trajectory not checked")
@@ -132,7 +143,11 @@ class ReplayNode(Node):
         while (msg := self._inbox.get()) is not None:
             try:
                 seq = msg_to_sequence(msg)  # a malformed message is refused before waiting for its mesh
-                report = self._check(msg.request_id, seq, self._mesh_for(msg), self.params.dynamic)
+                mesh = self._mesh_for(msg)
+                if mesh.sha256 not in self._prepared:
+                    self._mesh_jobs.put((msg, mesh))  # comes back to the inbox once decomposed
+                    continue
+                report = self._check(msg.request_id, seq, mesh, self.params.dynamic)
             except GenHOIError as err:
                 self._stats.refuse()
                 self._report_error(msg.request_id, str(err))
@@ -148,7 +163,21 @@ class ReplayNode(Node):
             self._diag_pub.publish(mb.diagnostic_array_msg(report, request_id=msg.request_id, stamp=stamp))
             self.get_logger().info(f"{msg.request_id[:16]}: {report.verdict} ({len(report.reasons)} reasons)")
 
+    def _prepare_meshes(self):
+        while (job := self._mesh_jobs.get()) is not None:
+            msg, mesh = job
+            try:
+                object_physics(mesh)  # memoised: the check's own build then finds it made
+            except Exception:  # noqa: BLE001 - the check meets the same error and reports it
+                pass
+            self._prepared.add(mesh.sha256)
+            self._inbox.put(msg)
+
     def _check(self, request_id: str, seq, mesh: ObjectMesh, dynamic: bool):
+        try:
+            object_physics(mesh)  # a new mesh is decomposed outside the lock: other checks go on
+        except GenHOIError:
+            pass  # raised again, with its message, by the check below
         with self._check_lock:
             report = check_plausibility(seq, dynamic=dynamic, mesh=mesh)
         self._stats.record(request_id, report.verdict)
@@ -202,13 +231,15 @@ class ReplayNode(Node):
                                                              stamp=self.get_clock().now().to_msg()))
 
     def _publish_status(self):
-        self._diag_pub.publish(mb.replay_status_msg(self._stats, queue_depth=self._inbox.qsize(),
+        self._diag_pub.publish(mb.replay_status_msg(self._stats, queue_depth=self._waiting(),
                                                     queue_limit=QUEUE_DEPTH, alive=self._worker.is_alive(),
                                                     stamp=self.get_clock().now().to_msg()))
 
     def destroy_node(self):
+        self._mesh_jobs.put(None)
         self._inbox.put(None)
         self._worker.join(timeout=10.0)
+        self._mesh_worker.join(timeout=10.0)
         return super().destroy_node()
 
 
