@@ -49,6 +49,21 @@ def default_params_file() -> Path | None:
     return path if path.is_file() else None
 
 
+_PARAM_SCALARS = (bool, int, float, str)  # ROS parameter types; a list must hold one of them only
+
+
+def _check_param_value(name: str, value) -> None:
+    """GenHOIError for a value no ROS parameter can hold (a mixed-type list, a date...)."""
+    if isinstance(value, list):
+        kinds = {type(item) for item in value}
+        if len(kinds) > 1 or not kinds <= set(_PARAM_SCALARS):
+            found = ", ".join(sorted(k.__name__ for k in kinds))
+            raise GenHOIError(f"parameter {name!r}: a list must hold one type (bool, int, float or str), "
+                              f"got {found}")
+    elif value is not None and type(value) not in _PARAM_SCALARS:  # None: the parameter stays unset
+        raise GenHOIError(f"parameter {name!r}: {type(value).__name__} is not a ROS parameter type")
+
+
 def _flatten(values: dict, prefix: str = "") -> dict:
     out = {}
     for key, value in values.items():
@@ -56,6 +71,7 @@ def _flatten(values: dict, prefix: str = "") -> dict:
         if isinstance(value, dict):
             out.update(_flatten(value, name + "."))
         else:
+            _check_param_value(name, value)
             out[name] = value
     return out
 
