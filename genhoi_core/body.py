@@ -100,8 +100,8 @@ class BodySurface:
 
     def __init__(self, *, offsets: np.ndarray = skeleton.REST_OFFSETS, num_points: int = DEFAULT_NUM_POINTS,
                  seed: int = 0):
-        assert num_points >= _MIN_POINTS_PER_PART * len(BODY_PARTS), \
-            f"num_points must be >= {_MIN_POINTS_PER_PART * len(BODY_PARTS)}, got {num_points}"
+        if not (num_points >= _MIN_POINTS_PER_PART * len(BODY_PARTS)):
+            raise ValueError(f"num_points must be >= {_MIN_POINTS_PER_PART * len(BODY_PARTS)}, got {num_points}")
         self.offsets = np.asarray(offsets, np.float64)
         rest = skeleton.rest_joints(self.offsets)
         ends = capsule_endpoints_rest(self.offsets)

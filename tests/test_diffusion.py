@@ -106,7 +106,7 @@ def test_q_sample_statistics(schedule):
         assert torch.allclose(xt[i], ab.sqrt() * x0[i] + (1 - ab).sqrt() * noise[i], atol=1e-6)
     # eps recovered from x0 (used by DDIM)
     assert torch.allclose(schedule.predict_eps_from_x0(xt, t, x0)[1:], noise[1:], atol=1e-3)
-    with pytest.raises(AssertionError, match=r"\[0, 1000\)"):
+    with pytest.raises(ValueError, match=r"\[0, 1000\)"):
         schedule.q_sample(x0, 1000)
 
 
@@ -138,9 +138,9 @@ def test_timesteps(schedule):
     assert d10.timesteps.tolist() == [900, 800, 700, 600, 500, 400, 300, 200, 100, 0]
     d30 = DDIMScheduler(schedule=schedule, num_inference_steps=30)  # 1000 % 30 != 0
     assert len(d30.timesteps) == 30 and d30.timesteps[0] == 29 * 33 and d30.timesteps[-1] == 0
-    with pytest.raises(AssertionError, match="num_inference_steps"):
+    with pytest.raises(ValueError, match="num_inference_steps"):
         DDIMScheduler(schedule=schedule, num_inference_steps=0)
-    with pytest.raises(AssertionError, match="eta"):
+    with pytest.raises(ValueError, match="eta"):
         DDIMScheduler(schedule=schedule, eta=-1.0)
 
 
@@ -323,7 +323,7 @@ def test_diffusion_loss(schedule):
     t_big = seen["t"][-1]
     assert 0 <= t_big.min() and t_big.max() < T and abs(t_big.float().mean().item() - 499.5) < 20
     assert big.item() > 0
-    with pytest.raises(AssertionError, match="'l1', 'l2'"):
+    with pytest.raises(ValueError, match="'l1', 'l2'"):
         diffusion_loss(off, x0, schedule, loss="huber")
 
 

@@ -349,3 +349,15 @@ def test_decomposition_cache_refuses_a_linked_folder(tmp_path, monkeypatch):
     assert folder != base / "coacd" and (folder is None or folder.parent.name.startswith("genhoi-cache-"))
     sim_model.convex_decomposition(_ring(), max_hulls=6, method="axis_split")
     assert list(elsewhere.iterdir()) == []
+
+
+def test_no_assert_statements_in_the_library():
+    """Validation must survive ``python -O``, which strips ``assert``."""
+    import ast
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    found = [f"{path.relative_to(root)}:{node.lineno}"
+             for package in ("genhoi_core", "genhoi_ros") for path in sorted((root / package).rglob("*.py"))
+             for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))) if isinstance(node, ast.Assert)]
+    assert found == []

@@ -13,7 +13,7 @@ from tqdm import tqdm
 
 from genhoi_core.data.store import (DATASET_FORMAT_VERSION, SHARD_SIZE, remove_static_poses, write_object,
                                    write_shard, write_static_poses)
-from genhoi_core.errors import FileFormatError
+from genhoi_core.errors import FileFormatError, GenHOIError
 
 
 def sequence_seed(dataset_seed: int, index: int, split: str) -> int:
@@ -55,8 +55,10 @@ def build_dataset(out_dir: str | os.PathLike, *, num: int, seed: int = 0, split:
 
     Returns the manifest.
     """
-    assert num >= 1, f"num must be >= 1, got {num}"
-    assert static_poses >= 0, f"static_poses must be >= 0, got {static_poses}"
+    if not (num >= 1):
+        raise GenHOIError(f"num must be >= 1, got {num}")
+    if not (static_poses >= 0):
+        raise GenHOIError(f"static_poses must be >= 0, got {static_poses}")
     out = Path(out_dir)
     try:
         (out / "objects").mkdir(parents=True, exist_ok=True)

@@ -96,7 +96,8 @@ def contact_point_set(human_points: torch.Tensor, object_points: torch.Tensor, *
         (B, M_o + num_human, 4): xyz plus a channel that is 1 for human points
         and 0 for object points (the paper's one-hot human/object flag).
     """
-    assert sampling in POINT_SAMPLINGS, f"sampling must be one of {POINT_SAMPLINGS}, got {sampling!r}"
+    if sampling not in POINT_SAMPLINGS:
+        raise ValueError(f"sampling must be one of {POINT_SAMPLINGS}, got {sampling!r}")
     batch = human_points.shape[0]
     if sampling == "knn":
         # Distance to the object measured against an FPS prefix of its points: the
@@ -150,8 +151,8 @@ class ContactDMDataset(Dataset):
     def __init__(self, store: HOIStore, *, text_embeddings: dict[str, torch.Tensor], num_keyframes: int = 5,
                  point_sampling: str = "knn", normalizer: rep.FeatureNormalizer | None = None,
                  indices=None, with_contact_points: bool = True, seed: int = 0):
-        assert point_sampling in POINT_SAMPLINGS, \
-            f"point_sampling must be one of {POINT_SAMPLINGS}, got {point_sampling!r}"
+        if point_sampling not in POINT_SAMPLINGS:
+            raise ValueError(f"point_sampling must be one of {POINT_SAMPLINGS}, got {point_sampling!r}")
         self.cache = _SequenceCache(store, range(len(store)) if indices is None else indices)
         self.text_embeddings = text_embeddings
         self.keyframes = torch.as_tensor(rep.keyframe_indices(rep.WINDOW_FRAMES, num_keyframes))

@@ -30,7 +30,8 @@ def describe(interaction: str, noun: str, params: dict, rng, *, alt_nouns=()) ->
         texts = STATIC_TEMPLATES[interaction](o, o2, params)
     else:
         raise ValueError(f"no text templates for interaction {interaction!r}")
-    assert len(texts) >= MIN_TEXTS
+    if len(texts) < MIN_TEXTS:
+        raise ValueError(f"{interaction!r} has {len(texts)} text templates, fewer than {MIN_TEXTS}")
     return texts
 
 

@@ -49,13 +49,15 @@ class DDIMScheduler:
         eta: float = 0.0,
         clip_sample: float | None = None,
     ) -> None:
-        assert isinstance(schedule, NoiseSchedule), f"schedule must be a NoiseSchedule, got {type(schedule).__name__}"
+        if not isinstance(schedule, NoiseSchedule):
+            raise ValueError(f"schedule must be a NoiseSchedule, got {type(schedule).__name__}")
         T = schedule.num_timesteps
-        assert isinstance(num_inference_steps, int) and 1 <= num_inference_steps <= T, (
-            f"num_inference_steps must be an int in [1, {T}], got {num_inference_steps!r}"
-        )
-        assert eta >= 0.0, f"eta must be >= 0 (0 = deterministic DDIM, 1 = DDPM-like), got {eta}"
-        assert clip_sample is None or clip_sample > 0, f"clip_sample must be None or > 0, got {clip_sample}"
+        if not (isinstance(num_inference_steps, int) and 1 <= num_inference_steps <= T):
+            raise ValueError(f"num_inference_steps must be an int in [1, {T}], got {num_inference_steps!r}")
+        if not (eta >= 0.0):
+            raise ValueError(f"eta must be >= 0 (0 = deterministic DDIM, 1 = DDPM-like), got {eta}")
+        if not (clip_sample is None or clip_sample > 0):
+            raise ValueError(f"clip_sample must be None or > 0, got {clip_sample}")
         self.schedule = schedule
         self.num_inference_steps = num_inference_steps
         self.eta = float(eta)
@@ -78,12 +80,12 @@ class DDIMScheduler:
         generator: torch.Generator | None = None,
     ) -> DDIMStepOutput:
         """One DDIM update from ``t`` to the previous inference timestep (eq. 12)."""
-        assert model_x0.shape == x_t.shape, (
-            f"model_x0 shape {tuple(model_x0.shape)} != x_t shape {tuple(x_t.shape)}"
-        )
+        if model_x0.shape != x_t.shape:
+            raise ValueError(f"model_x0 shape {tuple(model_x0.shape)} != x_t shape {tuple(x_t.shape)}")
         t = int(t)
         T = self.schedule.num_timesteps
-        assert 0 <= t < T, f"timestep must lie in [0, {T}), got {t}"
+        if not (0 <= t < T):
+            raise ValueError(f"timestep must lie in [0, {T}), got {t}")
         t_prev = self.previous_timestep(t)
         ab_t = float(self._ac[t])
         ab_prev = float(self._ac[t_prev]) if t_prev >= 0 else 1.0

@@ -33,8 +33,10 @@ class DDPMScheduler:
     """
 
     def __init__(self, *, schedule: NoiseSchedule, clip_sample: float | None = None) -> None:
-        assert isinstance(schedule, NoiseSchedule), f"schedule must be a NoiseSchedule, got {type(schedule).__name__}"
-        assert clip_sample is None or clip_sample > 0, f"clip_sample must be None or > 0, got {clip_sample}"
+        if not isinstance(schedule, NoiseSchedule):
+            raise ValueError(f"schedule must be a NoiseSchedule, got {type(schedule).__name__}")
+        if not (clip_sample is None or clip_sample > 0):
+            raise ValueError(f"clip_sample must be None or > 0, got {clip_sample}")
         self.schedule = schedule
         self.clip_sample = clip_sample
         self.num_inference_steps = schedule.num_timesteps
@@ -52,9 +54,8 @@ class DDPMScheduler:
 
         ``t`` is an int/0-d tensor or a ``(B,)`` tensor of per-sample steps.
         """
-        assert model_x0.shape == x_t.shape, (
-            f"model_x0 shape {tuple(model_x0.shape)} != x_t shape {tuple(x_t.shape)}"
-        )
+        if model_x0.shape != x_t.shape:
+            raise ValueError(f"model_x0 shape {tuple(model_x0.shape)} != x_t shape {tuple(x_t.shape)}")
         x0 = model_x0
         if self.clip_sample is not None:
             x0 = x0.clamp(-self.clip_sample, self.clip_sample)

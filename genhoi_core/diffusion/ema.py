@@ -28,14 +28,14 @@ class EMA:
         update_after_step: int = 2000,
         update_every: int = 10,
     ) -> None:
-        assert isinstance(model, nn.Module), f"model must be a torch.nn.Module, got {type(model).__name__}"
-        assert 0.0 <= decay <= 1.0, f"decay must be in [0, 1], got {decay}"
-        assert isinstance(update_after_step, int) and update_after_step >= 0, (
-            f"update_after_step must be an int >= 0, got {update_after_step!r}"
-        )
-        assert isinstance(update_every, int) and update_every >= 1, (
-            f"update_every must be an int >= 1, got {update_every!r}"
-        )
+        if not isinstance(model, nn.Module):
+            raise ValueError(f"model must be a torch.nn.Module, got {type(model).__name__}")
+        if not (0.0 <= decay <= 1.0):
+            raise ValueError(f"decay must be in [0, 1], got {decay}")
+        if not (isinstance(update_after_step, int) and update_after_step >= 0):
+            raise ValueError(f"update_after_step must be an int >= 0, got {update_after_step!r}")
+        if not (isinstance(update_every, int) and update_every >= 1):
+            raise ValueError(f"update_every must be an int >= 1, got {update_every!r}")
         self.model = model
         self.decay = float(decay)
         self.update_after_step = update_after_step
@@ -53,7 +53,8 @@ class EMA:
 
     def _model_state(self) -> dict[str, torch.Tensor]:
         ms, es = self.model.state_dict(), self.ema_model.state_dict()
-        assert ms.keys() == es.keys(), "model and ema_model no longer have the same parameters"
+        if ms.keys() != es.keys():
+            raise ValueError("model and ema_model no longer have the same parameters")
         return ms
 
     @torch.no_grad()
@@ -86,7 +87,8 @@ class EMA:
         }
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
-        assert "ema_model" in state and "step" in state, "EMA state needs keys 'ema_model' and 'step'"
+        if not ("ema_model" in state and "step" in state):
+            raise ValueError("EMA state needs keys 'ema_model' and 'step'")
         self.ema_model.load_state_dict(state["ema_model"])
         self.step = int(state["step"])
         self.decay = float(state.get("decay", self.decay))

@@ -47,21 +47,20 @@ def sample(
     - ``x_T`` overrides the initial noise (then ``shape`` may be ``None``);
       otherwise it is drawn from ``generator`` on ``device`` (default CPU).
     """
-    assert isinstance(scheduler, (DDPMScheduler, DDIMScheduler)), (
-        f"scheduler must be a DDPMScheduler or DDIMScheduler, got {type(scheduler).__name__}"
-    )
-    assert isinstance(guidance_last_steps, int) and guidance_last_steps >= 0, (
-        f"guidance_last_steps must be an int >= 0, got {guidance_last_steps!r}"
-    )
+    if not isinstance(scheduler, (DDPMScheduler, DDIMScheduler)):
+        raise ValueError(f"scheduler must be a DDPMScheduler or DDIMScheduler, got {type(scheduler).__name__}")
+    if not (isinstance(guidance_last_steps, int) and guidance_last_steps >= 0):
+        raise ValueError(f"guidance_last_steps must be an int >= 0, got {guidance_last_steps!r}")
     if x_T is None:
-        assert shape is not None, "give either shape or x_T"
+        if shape is None:
+            raise ValueError("give either shape or x_T")
         x = torch.randn(tuple(shape), generator=generator, device=device or "cpu", dtype=dtype)
     else:
-        assert shape is None or tuple(x_T.shape) == tuple(shape), (
-            f"x_T shape {tuple(x_T.shape)} != shape {tuple(shape)}"
-        )
+        if not (shape is None or tuple(x_T.shape) == tuple(shape)):
+            raise ValueError(f"x_T shape {tuple(x_T.shape)} != shape {tuple(shape)}")
         x = x_T.detach().to(device=device or x_T.device)
-    assert x.dim() >= 1 and x.shape[0] >= 1, f"the sample needs a batch dimension, got shape {tuple(x.shape)}"
+    if not (x.dim() >= 1 and x.shape[0] >= 1):
+        raise ValueError(f"the sample needs a batch dimension, got shape {tuple(x.shape)}")
 
     timesteps = [int(t) for t in scheduler.timesteps]
     total = len(timesteps)

@@ -32,11 +32,12 @@ def cosine_beta_schedule(
 
     Returns a float64 tensor of shape ``(num_timesteps,)``.
     """
-    assert isinstance(num_timesteps, int) and num_timesteps >= 1, (
-        f"num_timesteps must be a positive int, got {num_timesteps!r}"
-    )
-    assert s >= 0.0, f"offset s must be >= 0, got {s}"
-    assert 0.0 < max_beta <= 1.0, f"max_beta must be in (0, 1], got {max_beta}"
+    if not (isinstance(num_timesteps, int) and num_timesteps >= 1):
+        raise ValueError(f"num_timesteps must be a positive int, got {num_timesteps!r}")
+    if not (s >= 0.0):
+        raise ValueError(f"offset s must be >= 0, got {s}")
+    if not (0.0 < max_beta <= 1.0):
+        raise ValueError(f"max_beta must be in (0, 1], got {max_beta}")
     steps = torch.arange(num_timesteps + 1, dtype=torch.float64) / num_timesteps
     f = torch.cos((steps + s) / (1.0 + s) * math.pi / 2.0) ** 2  # eq. 17
     alphas_cumprod = f / f[0]
@@ -81,8 +82,10 @@ class NoiseSchedule:
     def from_betas(cls, betas: Tensor) -> "NoiseSchedule":
         """Derive every coefficient from ``betas`` (computed in float64)."""
         b = torch.as_tensor(betas, dtype=torch.float64).detach().cpu()
-        assert b.dim() == 1 and b.numel() >= 1, f"betas must be a 1-D tensor, got shape {tuple(b.shape)}"
-        assert bool(((b > 0) & (b <= 1)).all()), "betas must lie in (0, 1]"
+        if not (b.dim() == 1 and b.numel() >= 1):
+            raise ValueError(f"betas must be a 1-D tensor, got shape {tuple(b.shape)}")
+        if not (bool(((b > 0) & (b <= 1)).all())):
+            raise ValueError("betas must lie in (0, 1]")
         alphas = 1.0 - b
         ac = torch.cumprod(alphas, dim=0)
         ac_prev = torch.cat([torch.ones(1, dtype=torch.float64), ac[:-1]])
@@ -131,9 +134,8 @@ class NoiseSchedule:
     # ----------------------------------------------------------------- process
     def _check_t(self, t: Tensor | int) -> None:
         tt = torch.as_tensor(t)
-        assert bool(((tt >= 0) & (tt < self.num_timesteps)).all()), (
-            f"timesteps must lie in [0, {self.num_timesteps}), got {tt.tolist()}"
-        )
+        if not (bool(((tt >= 0) & (tt < self.num_timesteps)).all())):
+            raise ValueError(f"timesteps must lie in [0, {self.num_timesteps}), got {tt.tolist()}")
 
     def q_sample(
         self,
@@ -150,7 +152,8 @@ class NoiseSchedule:
         self._check_t(t)
         if noise is None:
             noise = torch.randn(x0.shape, generator=generator, device=x0.device, dtype=x0.dtype)
-        assert noise.shape == x0.shape, f"noise shape {tuple(noise.shape)} != x0 shape {tuple(x0.shape)}"
+        if noise.shape != x0.shape:
+            raise ValueError(f"noise shape {tuple(noise.shape)} != x0 shape {tuple(x0.shape)}")
         a = extract(self.sqrt_alphas_cumprod.to(x0.device), t, x0.shape).to(x0.dtype)
         b = extract(self.sqrt_one_minus_alphas_cumprod.to(x0.device), t, x0.shape).to(x0.dtype)
         return a * x0 + b * noise
@@ -165,7 +168,8 @@ class NoiseSchedule:
              + sqrt(alpha_t) (1 - alpha_bar_{t-1}) / (1 - alpha_bar_t) x_t.
         """
         self._check_t(t)
-        assert x0.shape == x_t.shape, f"x0 shape {tuple(x0.shape)} != x_t shape {tuple(x_t.shape)}"
+        if x0.shape != x_t.shape:
+            raise ValueError(f"x0 shape {tuple(x0.shape)} != x_t shape {tuple(x_t.shape)}")
         dev, dt, shp = x_t.device, x_t.dtype, x_t.shape
         c1 = extract(self.posterior_mean_coef1.to(dev), t, shp).to(dt)
         c2 = extract(self.posterior_mean_coef2.to(dev), t, shp).to(dt)

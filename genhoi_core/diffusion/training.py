@@ -38,22 +38,26 @@ def diffusion_loss(
     ``generator`` draws t and the noise; it lives on its own device (CPU by
     default) and the draws are moved to ``x0.device``.
     """
-    assert loss in _LOSSES, f"loss must be one of {_LOSSES}, got {loss!r}"
-    assert x0.dim() >= 1 and x0.shape[0] >= 1, f"x0 needs a batch dimension, got shape {tuple(x0.shape)}"
+    if loss not in _LOSSES:
+        raise ValueError(f"loss must be one of {_LOSSES}, got {loss!r}")
+    if not (x0.dim() >= 1 and x0.shape[0] >= 1):
+        raise ValueError(f"x0 needs a batch dimension, got shape {tuple(x0.shape)}")
     B = x0.shape[0]
     gen_device = generator.device if generator is not None else x0.device
     t = torch.randint(0, schedule.num_timesteps, (B,), generator=generator, device=gen_device).to(x0.device)
     noise = torch.randn(x0.shape, generator=generator, device=gen_device, dtype=x0.dtype).to(x0.device)
     x_t = schedule.q_sample(x0, t, noise)
     pred = denoise_fn(x_t, t)
-    assert pred.shape == x0.shape, f"denoise_fn returned shape {tuple(pred.shape)}, expected {tuple(x0.shape)}"
+    if pred.shape != x0.shape:
+        raise ValueError(f"denoise_fn returned shape {tuple(pred.shape)}, expected {tuple(x0.shape)}")
     if loss == "l1":
         err = F.l1_loss(pred, x0, reduction="none")
     else:
         err = F.mse_loss(pred, x0, reduction="none")
     if mask is None:
         return err.mean()
-    assert mask.dim() <= x0.dim(), f"mask has more dimensions ({mask.dim()}) than x0 ({x0.dim()})"
+    if not (mask.dim() <= x0.dim()):
+        raise ValueError(f"mask has more dimensions ({mask.dim()}) than x0 ({x0.dim()})")
     m = mask.to(device=x0.device, dtype=err.dtype)
     m = m.reshape(*m.shape, *([1] * (x0.dim() - m.dim()))).expand_as(err)
     return (err * m).sum() / m.sum().clamp_min(1.0)

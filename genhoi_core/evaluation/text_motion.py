@@ -78,8 +78,10 @@ def text_embeddings(model: TextMotionEncoder, text_emb) -> np.ndarray:
 def frechet_distance(a: np.ndarray, b: np.ndarray) -> float:
     """Fréchet distance between Gaussian fits of (N, D) and (M, D) embedding sets."""
     a, b = np.asarray(a, np.float64), np.asarray(b, np.float64)
-    assert a.ndim == b.ndim == 2 and a.shape[1] == b.shape[1], f"need (N, D) and (M, D), got {a.shape}, {b.shape}"
-    assert len(a) >= 2 and len(b) >= 2, "a covariance needs at least 2 samples per set"
+    if not (a.ndim == b.ndim == 2 and a.shape[1] == b.shape[1]):
+        raise ValueError(f"need (N, D) and (M, D), got {a.shape}, {b.shape}")
+    if not (len(a) >= 2 and len(b) >= 2):
+        raise ValueError("a covariance needs at least 2 samples per set")
     mu_a, mu_b = a.mean(0), b.mean(0)
     cov_a, cov_b = np.cov(a, rowvar=False), np.cov(b, rowvar=False)
     root = scipy.linalg.sqrtm(cov_a @ cov_b)
@@ -107,8 +109,8 @@ def r_precision(text_emb: np.ndarray, motion_emb: np.ndarray, *, top_k: int = 3,
     """
     text_emb, motion_emb = np.asarray(text_emb, np.float64), np.asarray(motion_emb, np.float64)
     n = len(motion_emb)
-    assert text_emb.shape == motion_emb.shape and n >= 1, \
-        f"need matching (N, D) text and motion embeddings, got {text_emb.shape}, {motion_emb.shape}"
+    if not (text_emb.shape == motion_emb.shape and n >= 1):
+        raise ValueError(f"need matching (N, D) text and motion embeddings, got {text_emb.shape}, {motion_emb.shape}")
     order = np.random.default_rng(seed).permutation(n)
     size = min(batch_size, n)
     hits = 0

@@ -98,8 +98,9 @@ class ContactAwareEncoder(nn.Module):
     def forward(self, points: torch.Tensor) -> torch.Tensor:
         """(B, K, 1500, 4) -> (B, K, out_dim)."""
         batch, k, n, c = points.shape
-        assert n == CA_OBJECT_POINTS + CA_HUMAN_POINTS and c == 4, \
-            f"contact points must be (B, K, {CA_OBJECT_POINTS + CA_HUMAN_POINTS}, 4), got {tuple(points.shape)}"
+        if not (n == CA_OBJECT_POINTS + CA_HUMAN_POINTS and c == 4):
+            raise ValueError(f"contact points must be (B, K, {CA_OBJECT_POINTS + CA_HUMAN_POINTS}, 4), "
+                             f"got {tuple(points.shape)}")
         flat = points.reshape(batch * k, n, c)
         return self.encoder(flat[..., :3].contiguous(), flat[..., 3:].contiguous()).reshape(batch, k, -1)
 
@@ -139,12 +140,13 @@ class ContactDM(nn.Module):
         cond = {"text": self.text_proj(text_emb), "object": self.object_mlp(bps)}
         batch = text_emb.shape[0]
         if self.config.contact_aware:
-            assert contact_points is not None and keyframes is not None, \
-                "a contact-aware ContactDM needs keyframes and contact_points"
+            if not (contact_points is not None and keyframes is not None):
+                raise ValueError("a contact-aware ContactDM needs keyframes and contact_points")
             features = self.contact_proj(self.contact_encoder(contact_points)) + self.keyframe_time(keyframes)
             cond["contact"] = features
         if self.config.keyframe_poses:
-            assert keyframe_x0 is not None and keyframes is not None, "keyframe_poses needs keyframes and keyframe_x0"
+            if not (keyframe_x0 is not None and keyframes is not None):
+                raise ValueError("keyframe_poses needs keyframes and keyframe_x0")
             mask = torch.zeros(batch, self.config.window, 1, device=text_emb.device)
             mask.scatter_(1, keyframes[..., None], 1.0)
             pose = torch.cat([keyframe_x0[..., rep.HUMAN], keyframe_x0[..., rep.OBJECT]], dim=-1) * mask
@@ -154,8 +156,8 @@ class ContactDM(nn.Module):
     def forward(self, x_t: torch.Tensor, t: torch.Tensor, cond: dict[str, torch.Tensor]) -> torch.Tensor:
         """(B, T, 217) noisy features, (B,) timesteps -> (B, T, 217) predicted x0."""
         batch, frames, dim = x_t.shape
-        assert dim == rep.FEATURE_DIM and frames == self.config.window, \
-            f"x_t must be (B, {self.config.window}, {rep.FEATURE_DIM}), got {tuple(x_t.shape)}"
+        if not (dim == rep.FEATURE_DIM and frames == self.config.window):
+            raise ValueError(f"x_t must be (B, {self.config.window}, {rep.FEATURE_DIM}), got {tuple(x_t.shape)}")
         inputs = torch.cat([x_t, cond["pose"]], dim=-1) if self.config.keyframe_poses else x_t
         motion = self.input_proj(inputs)
         # CHOIS adds the text embedding to the timestep embedding.

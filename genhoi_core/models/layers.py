@@ -48,7 +48,8 @@ class FusionBlock(nn.Module):
         h = self.norm_self(tokens)
         tokens = tokens + self.dropout(self.self_attn(h, h, h, need_weights=False)[0])
         if self.cross_attn is not None:
-            assert context is not None, "this block was built with cross-attention: pass the keyframe features"
+            if context is None:
+                raise ValueError("this block was built with cross-attention: pass the keyframe features")
             q = self.norm_cross(tokens)
             kv = self.norm_context(context)
             tokens = tokens + self.dropout(self.cross_attn(q, kv, kv, need_weights=False)[0])

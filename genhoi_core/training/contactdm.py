@@ -74,7 +74,8 @@ class ContactDMLoss(nn.Module):
     def __init__(self, network: ContactDM, schedule: NoiseSchedule, *, loss: str = "l1",
                  object_loss_weight: float = 1.0):
         super().__init__()
-        assert object_loss_weight > 0, f"object_loss_weight must be > 0, got {object_loss_weight}"
+        if not (object_loss_weight > 0):
+            raise ValueError(f"object_loss_weight must be > 0, got {object_loss_weight}")
         self.network = network
         self.schedule = schedule  # q_sample moves its coefficients to the data's device
         self.loss_type = loss
