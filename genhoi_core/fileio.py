@@ -112,6 +112,31 @@ def atomic_open(path: str | os.PathLike, *, overwrite: bool = True) -> Iterator:
     _fsync_dir(path.parent)
 
 
+@contextlib.contextmanager
+def atomic_path(path: str | os.PathLike) -> Iterator[Path]:
+    """A fresh path (in a private 0700 folder beside ``path``) for writers that need a file name.
+
+    For libraries that open the file themselves (video encoders): nobody else can
+    plant a link at the yielded name, and it is renamed over ``path`` when the
+    block succeeds. The yielded name keeps the suffix of ``path``.
+    """
+    path = _check_target(Path(path))
+    try:
+        private = Path(tempfile.mkdtemp(prefix=f".{path.name}.", suffix=_TMP_SUFFIX, dir=path.parent))
+    except OSError as err:
+        raise OutputError(f"cannot write {path}: {err.strerror or err}") from None
+    try:
+        target = private / path.name
+        yield target
+        if not target.is_file():
+            raise OutputError(f"cannot write {path}: the writer produced no file")
+        os.chmod(target, _NEW_FILE_MODE & ~current_umask())
+        os.replace(target, path)
+    finally:
+        shutil.rmtree(private, ignore_errors=True)
+    _fsync_dir(path.parent)
+
+
 def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> Path:
     """Write ``data`` to ``path`` atomically (see :func:`atomic_open`); returns the path."""
     with atomic_open(path) as stream:

@@ -7,6 +7,7 @@ import json
 import os
 import stat
 import zipfile
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -354,10 +355,47 @@ def test_decomposition_cache_refuses_a_linked_folder(tmp_path, monkeypatch):
 def test_no_assert_statements_in_the_library():
     """Validation must survive ``python -O``, which strips ``assert``."""
     import ast
-    from pathlib import Path
 
     root = Path(__file__).resolve().parents[1]
     found = [f"{path.relative_to(root)}:{node.lineno}"
              for package in ("genhoi_core", "genhoi_ros") for path in sorted((root / package).rglob("*.py"))
              for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))) if isinstance(node, ast.Assert)]
     assert found == []
+
+
+def test_atomic_path_for_writers_that_open_by_name(tmp_path):
+    victim = tmp_path / "victim"
+    victim.write_text("precious")
+    (tmp_path / "video.gif").symlink_to(victim)
+    previous = os.umask(0o022)
+    try:
+        with fileio.atomic_path(tmp_path / "video.gif") as private:
+            assert private.name == "video.gif" and private.parent != tmp_path
+            assert stat.S_IMODE(private.parent.stat().st_mode) == 0o700
+            private.write_bytes(b"GIF89a")
+    finally:
+        os.umask(previous)
+    assert victim.read_text() == "precious" and (tmp_path / "video.gif").read_bytes() == b"GIF89a"
+    assert stat.S_IMODE((tmp_path / "video.gif").stat().st_mode) == 0o644
+    with pytest.raises(OutputError, match="produced no file"):
+        with fileio.atomic_path(tmp_path / "none.gif"):
+            pass
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["victim", "video.gif"]
+
+
+def test_sim_check_outputs_do_not_follow_planted_links(tmp_path):
+    from genhoi_core.cli import main
+
+    box = ObjectMesh.load(Path(__file__).resolve().parents[1] / "genhoi_core" / "assets" / "objects" / "box.obj")
+    path = make_sequence(num_frames=6, object_mesh=box).save_npz(tmp_path / "s.npz")
+    victim = tmp_path / "victim"
+    victim.write_text("precious")
+    for name in ("report.json", "video.gif"):
+        (tmp_path / name).symlink_to(victim)
+    code = main(["sim", "check", str(path), "--no-dynamic", "--json", str(tmp_path / "report.json"),
+                 "--video", str(tmp_path / "video.gif")])
+    assert code in (0, 1)
+    assert victim.read_text() == "precious"
+    assert json.loads((tmp_path / "report.json").read_text())["verdict"] in ("plausible", "implausible")
+    assert (tmp_path / "video.gif").read_bytes()[:6] == b"GIF89a"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["report.json", "s.npz", "victim", "video.gif"]

@@ -61,8 +61,10 @@ def run_check(args) -> int:
         atomic_write_text(args.json, report.to_json(indent=2) + "\n")  # OutputError (exit 2) when it cannot
         print(f"report written to {args.json}")
     if args.video is not None:
+        from genhoi_core.fileio import atomic_path
         from genhoi_core.simulation.render import render_video
 
-        backend = render_video(seq, args.video, trace=trace)
+        with atomic_path(args.video) as private:  # the renderer opens the file by name: give it a private one
+            backend = render_video(seq, private, trace=trace)
         print(f"video written to {args.video} ({backend})")
     return 0 if report.plausible else 1
