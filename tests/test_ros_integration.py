@@ -41,8 +41,7 @@ from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from shape_msgs.msg import Mesh, MeshTriangle
 from std_msgs.msg import String
-from test_ros_nodes import _box, _goal, _static_sequence, _wait, STEPS, TIMEOUT_S
-from test_ros_nodes import pipeline as pipeline_fixture  # noqa: F401 - registers the module-scoped `pipeline`
+from test_ros_nodes import _box, _goal, _static_sequence, _wait, make_pipeline, STEPS, TIMEOUT_S
 from tf2_msgs.msg import TFMessage
 from trajectory_msgs.msg import JointTrajectory
 
@@ -62,6 +61,11 @@ DEEP = QoSProfile(depth=200, reliability=ReliabilityPolicy.RELIABLE, durability=
 DEEP_LATCHED = QoSProfile(depth=200, reliability=ReliabilityPolicy.RELIABLE,
                           durability=DurabilityPolicy.TRANSIENT_LOCAL)
 FK_TOLERANCE_M = 1e-3  # the streamed body must reproduce the sequence's joints to 1 mm
+
+
+@pytest.fixture(scope="module")
+def pipeline():
+    return make_pipeline()
 
 
 def _params(**values):

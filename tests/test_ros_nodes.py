@@ -86,6 +86,11 @@ def _random_small_models(seed: int = 0) -> dict:
 
 @pytest.fixture(scope="module")
 def pipeline():
+    return make_pipeline()
+
+
+def make_pipeline() -> GenHOIPipeline:
+    """Return the shipped pipeline, or seeded small random networks where no weights are shipped."""
     if _shipped_weights():
         pipe = GenHOIPipeline.from_pretrained()
     else:
