@@ -399,3 +399,35 @@ def test_sim_check_outputs_do_not_follow_planted_links(tmp_path):
     assert json.loads((tmp_path / "report.json").read_text())["verdict"] in ("plausible", "implausible")
     assert (tmp_path / "video.gif").read_bytes()[:6] == b"GIF89a"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["report.json", "s.npz", "victim", "video.gif"]
+
+
+def test_a_restarted_recorder_never_overwrites_a_recording(tmp_path):
+    from types import SimpleNamespace
+
+    from genhoi_ros.bringup import Recorder
+
+    class _Log:
+        def __init__(self):
+            self.lines = []
+
+        def info(self, text):
+            self.lines.append(("info", text))
+
+        def error(self, text):
+            self.lines.append(("error", text))
+
+    msg = SimpleNamespace(header=SimpleNamespace(stamp=SimpleNamespace(sec=5, nanosec=0), frame_id="world"))
+    base = tmp_path / "rec" / "session.mcap"
+    log = _Log()
+    for _ in range(2):  # two sessions with the same --record path, one trajectory each
+        recorder = Recorder(base, log)
+        recorder(make_sequence(num_frames=3), msg)
+        recorder.close()
+    first = (base.parent / "session_001.mcap").read_bytes()
+    (base.parent / "session_003.mcap").symlink_to(tmp_path / "victim")  # a dangling link is a taken name
+    recorder = Recorder(base, log)
+    recorder(make_sequence(num_frames=4), msg)
+    recorder.close()
+    assert sorted(p.name for p in base.parent.iterdir()) == [f"session_00{i}.mcap" for i in (1, 2, 3, 4)]
+    assert (base.parent / "session_001.mcap").read_bytes() == first and not (tmp_path / "victim").exists()
+    assert [kind for kind, _ in log.lines] == ["info"] * 3
