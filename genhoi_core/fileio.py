@@ -18,10 +18,12 @@ import contextlib
 import ctypes
 import ctypes.util
 import errno
+import glob
 import os
 import secrets
 import shutil
 import signal
+import socket
 import sys
 import tempfile
 import threading
@@ -31,7 +33,7 @@ from typing import Callable, Iterator
 from genhoi_core.errors import OutputError
 
 _TMP_SUFFIX = ".tmp"  # temporary files are hidden: ".<name>.<random>.tmp"
-_STAGE_SUFFIX = ".partial"  # staging folders: ".<folder>.<random>.partial"
+_STAGE_SUFFIX = ".partial"  # staging folders: ".<folder>.<host>.<pid>.<random>.partial"
 _NEW_FILE_MODE = 0o666  # before the umask, as open() / touch make files
 _NEW_DIR_MODE = 0o777  # before the umask, as mkdir makes folders
 _CREATE_FLAGS = os.O_WRONLY | os.O_CREAT | os.O_EXCL | os.O_NOFOLLOW | os.O_CLOEXEC
@@ -259,6 +261,25 @@ def check_output_dir(out: str | os.PathLike, *, overwrite: bool,
     return path
 
 
+def _stage_prefix(out: Path) -> str:
+    return f".{out.name}.{socket.gethostname()}."
+
+
+def _remove_abandoned_stages(out: Path) -> None:
+    """Delete staging folders of ``out`` left by killed runs (same host, process gone)."""
+    prefix = _stage_prefix(out)
+    for stage in out.parent.glob(f"{glob.escape(prefix)}*{_STAGE_SUFFIX}"):
+        pid = stage.name[len(prefix):].split(".", 1)[0]
+        if not pid.isdigit() or stage.is_symlink() or not stage.is_dir():
+            continue
+        try:
+            os.kill(int(pid), 0)
+        except ProcessLookupError:
+            shutil.rmtree(stage, ignore_errors=True)
+        except PermissionError:
+            pass  # another user's live process
+
+
 @contextlib.contextmanager
 def staged_output_dir(out: Path) -> Iterator[Path]:
     """A private folder beside ``out`` to write a run into; it becomes ``out`` when the block succeeds.
@@ -270,7 +291,9 @@ def staged_output_dir(out: Path) -> Iterator[Path]:
     out = Path(out)
     try:
         out.parent.mkdir(parents=True, exist_ok=True)
-        stage = Path(tempfile.mkdtemp(prefix=f".{out.name}.", suffix=_STAGE_SUFFIX, dir=out.parent))
+        _remove_abandoned_stages(out)
+        stage = Path(tempfile.mkdtemp(prefix=f"{_stage_prefix(out)}{os.getpid()}.", suffix=_STAGE_SUFFIX,
+                                      dir=out.parent))
     except OSError as err:
         raise OutputError(f"cannot write to output directory {out}: {err.strerror or err}") from None
     try:

@@ -431,3 +431,23 @@ def test_a_restarted_recorder_never_overwrites_a_recording(tmp_path):
     assert sorted(p.name for p in base.parent.iterdir()) == [f"session_00{i}.mcap" for i in (1, 2, 3, 4)]
     assert (base.parent / "session_001.mcap").read_bytes() == first and not (tmp_path / "victim").exists()
     assert [kind for kind, _ in log.lines] == ["info"] * 3
+
+
+def test_staging_folders_of_killed_runs_are_removed_by_the_next_run(tmp_path):
+    import socket
+    import subprocess
+    import sys
+
+    out = tmp_path / "run"
+    dead = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True,
+                          text=True, check=True)
+    host = socket.gethostname()
+    abandoned = tmp_path / f".run.{host}.{dead.stdout.strip()}.abc123.partial"  # a SIGKILLed run's leftover
+    live = tmp_path / f".run.{host}.{os.getpid()}.def456.partial"  # a run still going (this process)
+    other_host = tmp_path / f".run.elsewhere.{dead.stdout.strip()}.x.partial"
+    for folder in (abandoned, live, other_host):
+        folder.mkdir()
+        (folder / "sequence.npz").write_text("half")
+    with fileio.staged_output_dir(out) as stage:
+        (stage / "a.txt").write_text("new")
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted([live.name, other_host.name, "run"])
