@@ -140,3 +140,23 @@ def test_sigterm_at_random_points_leaves_the_old_run_or_the_new_one(tmp_path):
         # the terminated run cleaned its staging folder up
         assert sorted(p.name for p in tmp_path.iterdir()) == ["out"], list(tmp_path.iterdir())
     print(f"[reliability] SIGTERM after a full run of {full_run_s:.1f} s: " + ", ".join(outcomes))
+
+
+def test_a_file_size_limit_mid_run_keeps_the_previous_run(tmp_path):
+    import resource
+
+    out = tmp_path / "out"
+    assert _generate(out) == 0
+    before, limit = _state(out), 40 * 1024  # bytes; session.mcap of a 20-frame run is ~70 kB
+
+    def _limit_file_size():
+        resource.setrlimit(resource.RLIMIT_FSIZE, (limit, limit))
+
+    argv = [sys.executable, "-m", "genhoi_core.cli", "generate", "carry the box", "--object", str(BOX),
+            "--out", str(out), "--overwrite", *FAST]
+    proc = subprocess.run(argv, cwd=ROOT, capture_output=True, text=True, timeout=_RUN_TIMEOUT_S,
+                          preexec_fn=_limit_file_size)
+    assert proc.returncode == 2 and "File too large" in proc.stderr and "Traceback" not in proc.stderr, \
+        proc.stderr[-2000:]
+    assert _state(out) == before
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["out"]
