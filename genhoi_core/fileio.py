@@ -220,13 +220,22 @@ def _swap_into_place(stage: Path, out: Path) -> None:
             if err.errno not in (errno.EEXIST, errno.ENOTEMPTY):
                 raise OutputError(f"cannot create {out}: {err.strerror or err}") from None
     if _exchange(stage, out):
-        shutil.rmtree(stage)  # now the previous run's files
+        _remove_old(stage)  # now the previous run's files
         return
     # fallback (no renameat2): a short window where ``out`` is missing, never mixed
     old = out.with_name(f".{out.name}.{secrets.token_hex(6)}.old")
     os.rename(out, old)
     os.rename(stage, out)
-    shutil.rmtree(old)
+    _remove_old(old)
+
+
+def _remove_old(path: Path) -> None:
+    """Delete what was swapped out: a folder, or a link planted at ``out`` meanwhile (never its target)."""
+    if path.is_symlink() or not path.is_dir():
+        with contextlib.suppress(FileNotFoundError):
+            os.unlink(path)
+    else:
+        shutil.rmtree(path, ignore_errors=True)
 
 
 def check_output_dir(out: str | os.PathLike, *, overwrite: bool,

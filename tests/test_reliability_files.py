@@ -451,3 +451,18 @@ def test_staging_folders_of_killed_runs_are_removed_by_the_next_run(tmp_path):
     with fileio.staged_output_dir(out) as stage:
         (stage / "a.txt").write_text("new")
     assert sorted(p.name for p in tmp_path.iterdir()) == sorted([live.name, other_host.name, "run"])
+
+
+def test_a_link_swapped_in_for_out_while_writing_is_removed_not_followed(tmp_path):
+    victim = tmp_path / "victim"
+    victim.mkdir()
+    (victim / "keep.txt").write_text("precious")
+    out = tmp_path / "run"
+    out.mkdir()
+    with fileio.staged_output_dir(out) as stage:
+        (stage / "a.txt").write_text("new")
+        out.rmdir()
+        out.symlink_to(victim)  # someone replaces --out by a link during the run
+    assert not out.is_symlink() and (out / "a.txt").read_text() == "new"
+    assert (victim / "keep.txt").read_text() == "precious"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["run", "victim"]
