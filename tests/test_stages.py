@@ -12,6 +12,7 @@ import torch
 
 from genhoi_core import rotations, skeleton
 from genhoi_core.data.generator import generate_sequence
+from genhoi_core.metrics.physical import bone_length_range_cm, seam_frames, untouched_motion_frames
 from genhoi_core.sequence import HOISequence
 from genhoi_core.simulation import check_plausibility
 from genhoi_core.stages import verify
@@ -19,22 +20,6 @@ from genhoi_core.stages.densify import bind_keyframes, keyframe_weights
 from genhoi_core.stages.finishing import FinishingConfig, clean_mask, contact_phases, finish
 
 KEYFRAMES = [20, 40, 60, 80, 100]
-
-
-def seam_frames(positions: np.ndarray) -> np.ndarray:
-    """Frames whose displacement exceeds 3x the median of its 4 neighbours' displacements + 1 cm (issue 13)."""
-    step = np.linalg.norm(np.diff(positions, axis=0), axis=1)
-    bad = []
-    for t in range(len(step)):
-        neighbours = np.concatenate([step[max(0, t - 2):t], step[t + 1:t + 3]])
-        if len(neighbours) and step[t] > 3.0 * np.median(neighbours) + 0.01:
-            bad.append(t)
-    return np.array(bad, int)
-
-
-def bone_lengths(joints: np.ndarray) -> np.ndarray:
-    parents = np.array(skeleton.PARENTS[1:])
-    return np.linalg.norm(joints[:, 1:] - joints[:, parents], axis=-1)
 
 
 @pytest.fixture(scope="module")
@@ -61,14 +46,14 @@ def finished(spoiled) -> HOISequence:
 
 
 def test_the_spoiled_input_breaks_every_property(spoiled):
-    assert np.ptp(bone_lengths(spoiled.joints), axis=0).max() > 0.02
+    assert bone_length_range_cm(spoiled.joints) > 2.0
     assert len(seam_frames(spoiled.object_pos)) >= 5
+    assert untouched_motion_frames(spoiled) > 10
     assert not check_plausibility(spoiled).plausible
 
 
 def test_finished_body_is_the_fk_of_its_rotations(finished):
-    lengths = bone_lengths(finished.joints)
-    assert np.ptp(lengths, axis=0).max() < 1e-3  # metres: constant to 1 mm
+    assert bone_length_range_cm(finished.joints) < 0.1  # constant to 1 mm
     fk, _ = skeleton.forward_kinematics(finished.root_pos.astype(np.float64),
                                         rotations.rot6d_to_matrix(finished.local_rot6d.astype(np.float64)),
                                         finished.rest_offsets.astype(np.float64))
@@ -77,6 +62,7 @@ def test_finished_body_is_the_fk_of_its_rotations(finished):
 
 def test_finished_object_has_no_seams_and_rests_between_contacts(finished):
     assert len(seam_frames(finished.object_pos)) == 0
+    assert untouched_motion_frames(finished) == 0
     phases = finished.metadata["finishing"]["phases"]
     assert phases and phases[0]["hands"] == [0, 1]
     held = np.zeros(finished.num_frames, bool)

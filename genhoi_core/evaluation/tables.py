@@ -13,6 +13,13 @@ rows differ only by the ablated part. Every number is a mean over the first
 ``plan.seed + i``. FID and R-precision come from the contrastive text-motion
 extractor (:mod:`genhoi_core.evaluation.text_motion`): FID against the
 ``reference_sequences`` ground-truth motions of the split.
+
+Beside :func:`~genhoi_core.metrics.evaluate_sequence` every row gets (:func:`extra_metrics`):
+foot sliding with the floor estimated from static toe heights as CHOIS does (the z = 0
+variant stays beside it), O_obj minimised over the object's symmetry group, and text
+compliance -- the rule of the interaction type the text asks for (found through the text
+encoder, :mod:`genhoi_core.metrics.compliance`), reported overall and per type, with the
+ground-truth sequences' own compliance as the reference row.
 """
 
 from __future__ import annotations
@@ -24,7 +31,12 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from genhoi_core.errors import GenHOIError
+from genhoi_core.fileio import atomic_write_text
 from genhoi_core.metrics import aggregate, evaluate_sequence
+from genhoi_core.metrics import compliance as _compliance
+from genhoi_core.metrics import motion as _motion
+from genhoi_core.metrics.physical import physical_figures
+from genhoi_core.metrics.symmetry import symmetry_group
 
 from . import text_motion as tm
 from .generation import METHODS, generate_methods, sampler_options
@@ -85,9 +97,41 @@ def ensure_split(data_dir: Path, split: EvalSplit, num: int) -> Path:
     return path
 
 
-def _method_metrics(generated, ground_truth, *, extractor, reference, text) -> dict:
+def plausibility_metrics(seq) -> dict[str, float]:
+    """The MuJoCo verdict (1 plausible / 0 not) of ``seq`` and its seam / bone / untouched figures."""
+    from genhoi_core.simulation import check_plausibility
+
+    return {"plausible": float(check_plausibility(seq).plausible), **physical_figures(seq)}
+
+
+def extra_metrics(seq, gt, interaction: str) -> dict[str, float]:
+    """CHOIS-floor foot sliding (cm), symmetry-aware O_obj (unitless), text compliance (0/1) and the
+    physical figures (:func:`plausibility_metrics`) of ``seq``."""
+    floor = _motion.estimate_floor_height_m(seq.joints)
+    return {**plausibility_metrics(seq),
+            "foot_sliding_chois_cm": _motion.foot_sliding_cm(seq.joints, floor_height_m=floor),
+            "chois_floor_height_m": floor,
+            "o_obj_sym": _motion.object_rotation_error_symmetric(seq.object_rot, gt.object_rot,
+                                                                 symmetry_group(gt.object_mesh)),
+            "text_compliance": float(_compliance.text_compliance(seq, interaction=interaction).passed)}
+
+
+def compliance_by_type(rows, interactions) -> dict[str, dict]:
+    """``{type: {"rate": fraction passed, "count": sequences}}`` from per-sequence ``text_compliance``."""
+    out: dict[str, dict] = {}
+    for row, kind in zip(rows, interactions):
+        entry = out.setdefault(kind, {"passed": 0, "count": 0})
+        entry["passed"] += int(row["text_compliance"] > 0.5)
+        entry["count"] += 1
+    return {k: {"rate": v["passed"] / v["count"], "count": v["count"]} for k, v in sorted(out.items())}
+
+
+def _method_metrics(generated, ground_truth, *, extractor, reference, text, interactions) -> dict:
     """Per-sequence metrics averaged, plus FID against ``reference`` and R-precision with ``text``."""
-    result = aggregate([evaluate_sequence(seq, gt) for seq, gt in zip(generated, ground_truth)])
+    rows = [{**evaluate_sequence(seq, gt), **extra_metrics(seq, gt, kind)}
+            for seq, gt, kind in zip(generated, ground_truth, interactions)]
+    result = aggregate(rows)
+    result["compliance_by_type"] = compliance_by_type(rows, interactions)
     if extractor is not None:
         motion = tm.motion_embeddings(extractor, generated)
         result["mean"].update(fid=tm.frechet_distance(motion, reference),
@@ -101,6 +145,8 @@ class TableRunner:
     def __init__(self, pipeline, *, plan: EvalPlan, extractor=None, ablation_dir: Path | None = None,
                  progress: bool = True):
         self.pipeline, self.plan, self.extractor, self.progress = pipeline, plan, extractor, progress
+        self.classifier = _compliance.TextClassifier(pipeline.text_encoder)
+        self.ground_truth_compliance: dict[str, dict] = {}  # split -> the ground truth's own compliance
         self.ablations = {}
         if ablation_dir is not None:
             self.ablations = {v: pipeline.with_contactdm(ablation_dir / v) for v in ABLATIONS
@@ -112,6 +158,10 @@ class TableRunner:
         plan = self.plan
         sampler = sampler_options(plan.steps)
         gt = [store.sequence(i) for i in range(plan.num_sequences)]
+        interactions = self.classifier.classify([s.text for s in gt])
+        self.ground_truth_compliance[name] = compliance_by_type(
+            [{"text_compliance": float(_compliance.text_compliance(s, interaction=k).passed)}
+             for s, k in zip(gt, interactions)], interactions)
         ablations = self.ablations if name in plan.ablation_splits else {}
         generated: dict[str, list] = {m: [] for m in (*METHODS, *ablations)}
         for i, seq in enumerate(tqdm(gt, desc=f"eval {name}", unit="seq", disable=not self.progress)):
@@ -125,7 +175,8 @@ class TableRunner:
             rest = [store.sequence(i) for i in range(plan.num_sequences, plan.reference_sequences)]
             reference = tm.motion_embeddings(self.extractor, gt + rest)
             text = tm.text_embeddings(self.extractor, self.pipeline.text_encoder.encode([s.text for s in gt]))
-        return {method: _method_metrics(seqs, gt, extractor=self.extractor, reference=reference, text=text)
+        return {method: _method_metrics(seqs, gt, extractor=self.extractor, reference=reference, text=text,
+                                        interactions=interactions)
                 for method, seqs in generated.items() if seqs}
 
 
@@ -150,16 +201,21 @@ def run_tables(plan: EvalPlan, *, data_dir: str | Path, weights_dir=None, ablati
         results[split.name] = runner.evaluate_split(split.name, HOIStore(path))
     return {"plan": dataclasses.asdict(plan), "splits": splits, "results": results,
             "ablation_variants": sorted(runner.ablations), "has_motion_metrics": extractor is not None,
+            "ground_truth_compliance": runner.ground_truth_compliance,
             "wall_s": time.perf_counter() - start}
 
 
 # --------------------------------------------------------------------------- Markdown
 
-_MOTION = (("foot_sliding_cm", "FS (cm)"), ("r_precision_top3", "R_prec (top 3)"), ("fid", "FID"))
+_MOTION = (("foot_sliding_chois_cm", "FS (cm, CHOIS floor)"), ("foot_sliding_cm", "FS (cm, z = 0)"),
+           ("r_precision_top3", "R_prec (top 3)"), ("fid", "FID"))
 _INTERACTION = (("contact_precision", "C_prec"), ("contact_recall", "C_rec"), ("contact_f1", "C_F1"),
                 ("contact_fraction", "C%"), ("p_hand_cm", "P_hand (cm)"))
 _GT_DIFFERENCE = (("mpjpe_cm", "MPJPE (cm)"), ("t_root_cm", "T_root (cm)"), ("t_obj_cm", "T_obj (cm)"),
-                  ("o_obj", "O_obj"))
+                  ("o_obj", "O_obj"), ("o_obj_sym", "O_obj (sym.)"))
+_TEXT = (("text_compliance", "text compliance"),)
+_PHYSICS = (("plausible", "MuJoCo plausible (fraction)"), ("keyframe_seams", "seams (frames)"),
+            ("bone_length_range_cm", "bone-length range (cm)"), ("untouched_motion_frames", "untouched motion (frames)"))
 _MAIN_LABELS = {"genhoi": "GenHOI (full)", "genhoi_gt": "GenHOI-GT", "wo_ca": "GenHOI w/o CA",
                 "interpolation": "keyframe interpolation (linear + slerp)"}
 
@@ -176,10 +232,29 @@ def _table(rows: dict[str, str], methods: dict, columns) -> list[str]:
     return lines
 
 
+def _compliance_table(split: str, methods: dict, ground_truth: dict | None) -> list[str]:
+    """Per-type text compliance of the Tables 1-3 rows (and the ground truth), one split."""
+    rows = [(label, methods[key]["compliance_by_type"]) for key, label in _MAIN_LABELS.items()
+            if key in methods and "compliance_by_type" in methods[key]]
+    if ground_truth:
+        rows.append(("ground truth (the rule on the test data)", ground_truth))
+    kinds = sorted({k for _, by_type in rows for k in by_type})
+    if not kinds:
+        return []
+    counts = next(by_type for _, by_type in rows)
+    lines = [f"Text compliance per interaction type ({split}; type from the text via the text encoder):", "",
+             "| method | " + " | ".join(f"{k} (n={counts[k]['count']})" if k in counts else k for k in kinds) + " |",
+             "|---|" + "---|" * len(kinds)]
+    for label, by_type in rows:
+        lines.append(f"| {label} | " + " | ".join(f"{by_type[k]['rate']:.2f}" if k in by_type else "n/a"
+                                                 for k in kinds) + " |")
+    return lines
+
+
 def tables_markdown(report: dict, *, command: str) -> str:
     plan = report["plan"]
     results = report["results"]
-    columns = (*_MOTION, *_INTERACTION, *_GT_DIFFERENCE)
+    columns = (*_MOTION, *_INTERACTION, *_GT_DIFFERENCE, *_TEXT)
     out = [f"Command: `{command}`", "",
            f"{plan['num_sequences']} sequences per split (seeds {plan['seed']}..{plan['seed'] + plan['num_sequences'] - 1}),"
            f" DDIM-{plan['steps']} + guidance; FID against {plan['reference_sequences']} ground-truth motions of the "
@@ -189,7 +264,11 @@ def tables_markdown(report: dict, *, command: str) -> str:
     titles = {"seen": "Table 1: seen objects", "unseen": "Table 2: unseen object categories",
               "cross_dataset": "Table 3: cross-dataset objects (pybullet_data)"}
     for split, title in titles.items():
-        out += [f"### {title}", "", *_table(_MAIN_LABELS, results[split], columns), ""]
+        out += [f"### {title}", "", *_table(_MAIN_LABELS, results[split], columns), "",
+                "Physical plausibility (MuJoCo check of every generated sequence; seams, bone-length range and "
+                "untouched motion as in genhoi_core.metrics.physical):", "",
+                *_table(_MAIN_LABELS, results[split], _PHYSICS), "",
+                *_compliance_table(split, results[split], report.get("ground_truth_compliance", {}).get(split)), ""]
     for split in plan["ablation_splits"]:
         if not all(v in results[split] for v in ABLATIONS):
             out += [f"### Tables 4-5 ({split}): ablation checkpoints missing (`scripts/train_ablations.sh`)", ""]
@@ -207,7 +286,7 @@ def write_report(report: dict, out_dir: str | Path, *, command: str) -> tuple[Pa
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     json_path, md_path = out / "tables.json", out / "tables.md"
-    json_path.write_text(json.dumps({**report, "command": command}, indent=2))
-    md_path.write_text(tables_markdown(report, command=command))
+    atomic_write_text(json_path, json.dumps({**report, "command": command}, indent=2))
+    atomic_write_text(md_path, tables_markdown(report, command=command))
     return json_path, md_path
 

@@ -18,6 +18,8 @@ import numpy as np
 
 GRID_CELLS = 28  # samples along the longest side of the padded bounding box
 GRID_MARGIN = 0.15  # m; padding around the object's bounding box
+_CACHE_SIZE = 32  # meshes whose grids are kept (about 180 kB each)
+_cache: dict[str, "GridSDF"] = {}
 
 
 @dataclass(frozen=True)
@@ -47,3 +49,13 @@ class GridSDF:
         coords = ((points.reshape(-1, 3) - self.origin) / self.spacing).T
         out = map_coordinates(self.values, coords, order=1, mode="nearest")
         return out.reshape(points.shape[:-1])
+
+
+def grid_sdf_of(mesh) -> GridSDF:
+    """:meth:`GridSDF.of_mesh` with the default resolution, cached by the mesh's sha256."""
+    key = mesh.sha256
+    if key not in _cache:
+        if len(_cache) >= _CACHE_SIZE:
+            _cache.pop(next(iter(_cache)))
+        _cache[key] = GridSDF.of_mesh(mesh)
+    return _cache[key]

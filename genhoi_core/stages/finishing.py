@@ -36,7 +36,7 @@ import numpy as np
 from genhoi_core import body, rotations, skeleton
 from genhoi_core.data import motion as M
 from genhoi_core.errors import GenHOIError
-from genhoi_core.geometry.grid_sdf import GridSDF
+from genhoi_core.geometry.grid_sdf import GridSDF, grid_sdf_of
 from genhoi_core.sequence import HOISequence
 
 LABEL_THRESHOLD = 0.5  # a contact probability above this is a contact
@@ -372,7 +372,7 @@ def finish(seq: HOISequence, mesh=None, *, config: FinishingConfig | None = None
     # 2.-3. Phases and the resting pose.
     rest = rest_geometry(mesh)
     tmesh = mesh.to_trimesh()
-    sdf = GridSDF.of_mesh(mesh)
+    sdf = grid_sdf_of(mesh)
     phases = contact_phases(seq.contacts, config)
     net_pos = np.asarray(seq.object_pos, np.float64)
     net_rot = np.asarray(seq.object_rot, np.float64)
