@@ -29,8 +29,10 @@ import os
 from pathlib import Path
 import re
 import signal
+import sys
 import threading
 import time
+from typing import NoReturn
 
 from genhoi_core.errors import GenHOIError
 
@@ -53,7 +55,7 @@ _PARAM_SCALARS = (bool, int, float, str)  # ROS parameter types; a list must hol
 
 
 def _check_param_value(name: str, value) -> None:
-    """GenHOIError for a value no ROS parameter can hold (a mixed-type list, a date...)."""
+    """Raise GenHOIError for a value no ROS parameter can hold (a mixed-type list, a date...)."""
     if isinstance(value, list):
         kinds = {type(item) for item in value}
         if len(kinds) > 1 or not kinds <= set(_PARAM_SCALARS):
@@ -208,16 +210,28 @@ def serve(make_nodes, *, args=None, stop: threading.Event | None = None, install
     return 0
 
 
-def main_for(node_class, name: str, args=None) -> int:
-    """Run one node as ``main`` (``ros2 run genhoi_ros <name>``): serve it; 1 when it cannot start."""
+def main_for(node_class, name: str, args=None) -> NoReturn:
+    """Run one node as ``main`` (``ros2 run genhoi_ros <name>``): serve it, then leave the process.
+
+    Exit status 0 after a clean shutdown, 1 when the node cannot start. The
+    process ends with ``os._exit`` once the nodes are destroyed, rclpy is shut
+    down and the streams are flushed: the interpreter's own finalisation (torch,
+    the DDS library's static objects) took 1.6 s (replay) to 3.2 s (generator)
+    more on the loaded project machine, and with two nodes that passed
+    launch's 5 s SIGINT-to-SIGTERM escalation (exit code -15 in
+    tests/test_launch.py). Skipping it was measured to leave no /dev/shm segments.
+    """
     import rclpy
     from rclpy.exceptions import ParameterException
 
     try:
-        return serve(lambda context: [node_class(context=context)], args=args)
+        status = serve(lambda context: [node_class(context=context)], args=args)
     except (GenHOIError, ParameterException) as err:  # weights missing, bad parameter value...
         rclpy.logging.get_logger(name).fatal(f"cannot start: {err}")
-        return 1
+        status = 1
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(status)
 
 
 def run(params_file: str | os.PathLike | None = None, *, record: str | os.PathLike | None = None,
