@@ -95,6 +95,9 @@ class HOISequence:
     metadata: dict = field(default_factory=dict)
 
     def __post_init__(self):
+        self.fps = check_fps(self.fps)
+        if hasattr(self.joints, "__len__"):  # limits first, before any array is converted or copied
+            check_num_frames(len(self.joints))
         for name, trailing in _ARRAY_SHAPES.items():
             setattr(self, name, self._checked_array(name, getattr(self, name), trailing))
         num_frames = self.joints.shape[0]
@@ -103,7 +106,6 @@ class HOISequence:
                 raise SequenceError(
                     f"{name} has {getattr(self, name).shape[0]} frames but joints has {num_frames}")
         check_num_frames(num_frames)
-        self.fps = check_fps(self.fps)
         if not isinstance(self.text, str):
             raise SequenceError(f"text must be a str, got {type(self.text).__name__}")
         if len(self.text) > _MAX_TEXT_CHARS:
