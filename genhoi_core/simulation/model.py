@@ -336,7 +336,7 @@ COACD_TIMEOUT_S = 300.0  # the reference decomposition's limit
 # time per new mesh; meanwhile the axis split (axis_split.py, 0.1-1 s) is computed in
 # this process and is used when CoACD has not finished (or failed). Either result is
 # cached, so the budget is paid once per mesh.
-DECOMPOSITION_BUDGET_S = 2.0  # seconds of wall time a new concave mesh may cost at most (plus the split)
+DECOMPOSITION_BUDGET_S = 1.0  # s of wall time CoACD may take for a new concave mesh (the split runs meanwhile)
 DECOMPOSITION_METHODS = ("auto", "reference", "axis_split")
 
 
