@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """genhoi_ros: the ROS 2 layer of genhoi (nodes, launch helpers, conversions).
 
 Everything ROS-specific lives here; the algorithm lives in the ROS-free

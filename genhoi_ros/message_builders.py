@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """Standard ROS 2 messages built from genhoi_core results: the one place for them.
 
 ``genhoi_ros.conversions`` owns HOISequence <-> ``HOITrajectory`` and ObjectMesh

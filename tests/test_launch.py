@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """launch_testing test of launch/genhoi.launch.py (needs a full ROS 2 install).
 
 Run with ``launch_test tests/test_launch.py`` or ``pytest tests/test_launch.py``

@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """genhoi_ros.conversions: HOISequence <-> HOITrajectory and ObjectMesh <-> shape_msgs/Mesh,
 including a real publish/subscribe round trip between two rclpy nodes."""
 

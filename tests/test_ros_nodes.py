@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 """The genhoi ROS 2 nodes on a real rclpy graph (Fast DDS, this host only).
 
 Every graph test runs the generator/replay nodes and a separate client node on
