@@ -227,6 +227,21 @@ def test_volatile_publishers_produce_a_streamed_trajectory_with_tf(graph, pipeli
                                seq.object_pos[frame], atol=1e-6)
 
 
+def test_under_use_sim_time_the_trajectory_is_stamped_in_clock_time(graph, pipeline, tmp_path):
+    from builtin_interfaces.msg import Time
+    from rosgraph_msgs.msg import Clock
+
+    generator = _generator(graph, pipeline, tmp_path, use_sim_time=True)
+    clock_pub = graph.client.create_publisher(Clock, "/clock", 10)
+    _wait(lambda: clock_pub.get_subscription_count() > 0, what="the generator's /clock subscription")
+    clock_pub.publish(Clock(clock=Time(sec=1000, nanosec=250_000_000)))
+    _wait(lambda: generator.get_clock().now().nanoseconds == 1_000_250_000_000, what="sim time to reach the node")
+    status, result = graph.run(_goal(_box()))
+    assert status == GoalStatus.STATUS_SUCCEEDED, result.error_message
+    stamp = result.trajectory.header.stamp
+    assert (stamp.sec, stamp.nanosec) == (1000, 250_000_000)  # /clock did not move while it generated
+
+
 # ----------------------------------------------------------------------------- feedback rate
 
 def test_throttle_allows_at_most_the_rate():
