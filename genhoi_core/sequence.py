@@ -246,6 +246,26 @@ def _npy_shape(archive: zipfile.ZipFile, info: zipfile.ZipInfo, path: Path) -> t
     return shape
 
 
+def _check_inflated_size(path, infos) -> None:
+    total = sum(info.file_size for info in infos)
+    if total > MAX_NPZ_BYTES:
+        raise FileFormatError(f"{path}: decompresses to {total} bytes, over the limit of {MAX_NPZ_BYTES}")
+
+
+def check_npz_size(path: str | os.PathLike) -> None:
+    """FileFormatError when an .npz would decompress to more than MAX_NPZ_BYTES (from the zip directory).
+
+    For readers of other .npz layouts (AMASS motions) that call ``np.load`` themselves.
+    """
+    try:
+        with zipfile.ZipFile(path) as archive:
+            _check_inflated_size(path, archive.infolist())
+    except (zipfile.BadZipFile, zipfile.LargeZipFile, OSError, EOFError, ValueError) as err:
+        if isinstance(err, FileFormatError):
+            raise
+        raise FileFormatError(f"{path} is not a readable .npz file (truncated or corrupt?): {err}") from None
+
+
 def _read_limited_npz(path: Path) -> tuple[dict, dict]:
     """(header, arrays) of a sequence .npz, refusing oversized content before it is decompressed.
 
@@ -256,9 +276,7 @@ def _read_limited_npz(path: Path) -> tuple[dict, dict]:
     try:
         with zipfile.ZipFile(path) as archive:
             infos = {info.filename.removesuffix(".npy"): info for info in archive.infolist()}
-            total = sum(info.file_size for info in infos.values())
-            if total > MAX_NPZ_BYTES:
-                raise FileFormatError(f"{path}: decompresses to {total} bytes, over the limit of {MAX_NPZ_BYTES}")
+            _check_inflated_size(path, infos.values())
             if "header" not in infos:
                 raise FileFormatError(f"{path} has no genhoi header; is it an HOI sequence file?")
             header = _parse_header(archive, infos["header"], path)

@@ -170,3 +170,17 @@ def test_a_bad_input_in_a_child_process_exits_2_without_traceback(tmp_path):
                           capture_output=True, text=True, timeout=300, cwd=ROOT)
     assert proc.returncode == 2 and "Traceback" not in proc.stderr, proc.stderr
     assert proc.stderr.strip().splitlines()[-1].startswith("genhoi sim: error:")
+
+
+def test_generate_motion_zip_bomb_is_refused_before_either_reader_inflates_it(tmp_path, capsys):
+    from genhoi_core.sequence import MAX_NPZ_BYTES
+
+    bomb = tmp_path / "motion.npz"
+    with zipfile.ZipFile(bomb, "w", compression=zipfile.ZIP_DEFLATED) as archive:
+        with archive.open("poses.npy", "w", force_zip64=True) as member:  # no genhoi header: AMASS-like
+            chunk = bytes(2**24)
+            for _ in range(MAX_NPZ_BYTES // len(chunk) + 2):
+                member.write(chunk)
+    code = main(["generate", "lift the box", "--object", str(BOX), "--out", str(tmp_path / "out"),
+                 "--motion", str(bomb), *FAST])
+    _one_line_error(capsys, code, f"over the limit of {MAX_NPZ_BYTES}")

@@ -96,8 +96,10 @@ class _StageProgress:
 
 
 def _load_motion(path: str):
-    from genhoi_core.sequence import HOISequence
+    from genhoi_core.sequence import HOISequence, check_npz_size
 
+    if Path(path).is_file():
+        check_npz_size(path)  # before either reader inflates it (the AMASS reader has no limit of its own)
     try:
         return HOISequence.load_npz(path)
     except FileFormatError:
