@@ -41,12 +41,19 @@ _RENAME_NOREPLACE = 1  # linux/fs.h: rename, failing with EEXIST when the target
 _RENAME_EXCHANGE = 2  # linux/fs.h: swap two paths atomically
 _AT_FDCWD = -100  # linux/fcntl.h: paths relative to the working directory
 _MAX_NAME_TRIES = 100  # fresh random names tried before giving up (collisions are ~never)
-_MAX_NUMBERED = 9999  # highest suffix unique_path tries (session_9999.mcap)
+_MAX_NUMBERED = 9999  # highest suffix free_path tries (session_9999.mcap)
 
 
 def current_umask() -> int:
-    """The process umask (read without changing it for longer than one call)."""
-    mask = os.umask(0)
+    """The process umask, read from /proc without changing it (so no other thread ever sees umask 0)."""
+    try:
+        with open("/proc/self/status", encoding="ascii") as status:
+            for line in status:
+                if line.startswith("Umask:"):
+                    return int(line.split()[1], 8)
+    except (OSError, ValueError, IndexError):
+        pass
+    mask = os.umask(0o077)  # fallback: briefly the strictest mask, never a looser one
     os.umask(mask)
     return mask
 
