@@ -38,7 +38,7 @@ DEFAULT_FPS = 30.0  # Hz
 
 def keyframe_indices(num_frames: int = WINDOW_FRAMES, num_keyframes: int = 5) -> np.ndarray:
     """K keyframes at linspace(T/6, 5T/6, K), as the public GenHOI code picks them."""
-    if not (num_keyframes >= 1):
+    if num_keyframes < 1:
         raise ValueError(f"num_keyframes must be >= 1, got {num_keyframes}")
     if num_keyframes == 1:
         return np.array([num_frames // 2])

@@ -55,9 +55,9 @@ def build_dataset(out_dir: str | os.PathLike, *, num: int, seed: int = 0, split:
 
     Returns the manifest.
     """
-    if not (num >= 1):
+    if num < 1:
         raise GenHOIError(f"num must be >= 1, got {num}")
-    if not (static_poses >= 0):
+    if static_poses < 0:
         raise GenHOIError(f"static_poses must be >= 0, got {static_poses}")
     out = Path(out_dir)
     try:
