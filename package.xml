@@ -10,12 +10,11 @@
     generation, replay and physical plausibility checks. Contains the ROS-free
     Python library genhoi_core and the ROS 2 layer genhoi_ros.
   </description>
-  <maintainer email="genhoi-maintainers@users.noreply.github.com">genhoi maintainers</maintainer>
+  <maintainer email="maintainers@users.noreply.genhoi.example">genhoi maintainers</maintainer>
   <license>Apache-2.0</license>
 
-  <url type="website">https://github.com/genhoi/genhoi</url>
-  <url type="repository">https://github.com/genhoi/genhoi</url>
-  <url type="bugtracker">https://github.com/genhoi/genhoi/issues</url>
+  <!-- No <url> tags yet: this checkout has no public repository or issue tracker address
+       (git has no remote). Add website/repository/bugtracker URLs when it is published. -->
 
   <!-- ROS 2: every ROS package genhoi_ros, launch/ and config/ import or start
        (tests/test_ros_package.py checks this list against the imports) -->

@@ -9,7 +9,7 @@
     (HOITrajectory), its physical plausibility report (PlausibilityReport) and
     the GenerateHOI action. World frame: z up, x forward, metres, seconds (REP-103).
   </description>
-  <maintainer email="genhoi-maintainers@example.com">genhoi maintainers</maintainer>
+  <maintainer email="maintainers@users.noreply.genhoi.example">genhoi maintainers</maintainer>
   <license>Apache-2.0</license>
 
   <buildtool_depend>ament_cmake</buildtool_depend>

@@ -11,7 +11,7 @@
     into the venv when tf2_msgs cannot be imported. On a normal ROS 2 install use the
     distribution's ros-jazzy-tf2-msgs: colcon skips this folder (COLCON_IGNORE).
   </description>
-  <maintainer email="genhoi-maintainers@users.noreply.github.com">genhoi maintainers</maintainer>
+  <maintainer email="maintainers@users.noreply.genhoi.example">genhoi maintainers</maintainer>
   <license>Apache-2.0</license>
 
   <buildtool_depend>ament_cmake</buildtool_depend>
