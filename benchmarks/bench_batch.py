@@ -6,11 +6,13 @@ Both sides generate the same items (the shipped box and bucket, two prompts,
 seeds 0..), with the shipped weights, DDIM-50, one candidate, the MuJoCo check.
 The serial loop is what a user writes today: one `genhoi generate --no-video`
 process per item (so it reloads the models every time; it writes no GIF, the batch
-writes a thumbnail). The batch side is one `genhoi batch --keep all --no-report`
-process, Ray start-up and model loading included. Prints (and writes as JSON)
-items per minute of each, their ratio, the peak RSS of each Ray worker, the mean
-per-item seconds inside a worker, and the load average before and after (the
-machine may be shared). Nothing here is asserted.
+writes a thumbnail), run twice: with torch's default intra-op threads (one per
+core) and with OMP_NUM_THREADS=1, as each Ray worker runs. The batch side is one
+`genhoi batch --keep all --no-report` process, Ray start-up and model loading
+included; it runs first. Prints (and writes as JSON) the wall time and items per
+minute of each arm, their ratios, the peak RSS of each Ray worker, the mean
+per-item seconds (and per stage) inside a worker, and the load average before and
+after each arm (the machine may be shared). Nothing here is asserted.
 """
 
 from __future__ import annotations
@@ -46,13 +48,17 @@ def _spec(path: Path, count: int) -> None:
     path.write_text("\n".join(lines) + "\n")
 
 
-def _serial(out: Path, count: int) -> float:
+def _serial(out: Path, count: int, threads: int | None) -> float:
+    """The shell loop; ``threads`` sets OMP_NUM_THREADS (torch's intra-op threads), None leaves torch's default."""
+    env = dict(os.environ)
+    if threads is not None:
+        env["OMP_NUM_THREADS"] = str(threads)
     started = time.perf_counter()
     for i, (obj, prompt, seed) in enumerate(_items(count)):
         noun = Path(obj).stem
         subprocess.run([*GENHOI, "generate", prompt.replace("{noun}", noun), "--object", str(ROOT / obj),
                         "--out", str(out / f"item{i}"), "--seed", str(seed), "--candidates", "1", "--no-video"],
-                       check=True, cwd=ROOT, stdout=subprocess.DEVNULL)
+                       check=True, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env)
     return time.perf_counter() - started
 
 
@@ -73,7 +79,8 @@ class _WorkerRSS(threading.Thread):
             self.stop.wait(_POLL_S)
 
 
-def _batch(spec: Path, out: Path, workers: int) -> tuple[float, dict]:
+def _batch(spec: Path, out: Path, workers: int, rss: dict) -> float:
+    """The batch command's wall time; fills ``rss`` with each worker's peak resident bytes."""
     sampler = _WorkerRSS()
     sampler.start()
     started = time.perf_counter()
@@ -83,12 +90,13 @@ def _batch(spec: Path, out: Path, workers: int) -> tuple[float, dict]:
     wall = time.perf_counter() - started
     sampler.stop.set()
     sampler.join()
-    return wall, sampler.peak
+    rss.update(sampler.peak)
+    return wall
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--items", type=int, default=8)
+    parser.add_argument("--items", type=int, default=6)
     parser.add_argument("--workers", type=int, default=os.cpu_count() or 1)
     parser.add_argument("--out", type=Path, default=Path("/tmp/bench_batch"))
     args = parser.parse_args()
@@ -97,20 +105,27 @@ def main() -> None:
     args.out.mkdir(parents=True, exist_ok=True)
     spec = args.out / "spec.jsonl"
     _spec(spec, args.items)
-    load_before = os.getloadavg()
-    serial_s = _serial(args.out / "serial", args.items)
-    batch_s, rss = _batch(spec, args.out / "batch", args.workers)
-    load_after = os.getloadavg()
+    arms, loads = {}, {}
+
+    def timed(name, run):
+        before = os.getloadavg()
+        arms[name] = run()
+        loads[name] = [round(v, 2) for v in (*before, *os.getloadavg())]
+
+    rss = {}
+    timed("batch", lambda: _batch(spec, args.out / "batch", args.workers, rss))
+    timed("serial_1_thread", lambda: _serial(args.out / "serial1", args.items, threads=1))
+    timed("serial_default_threads", lambda: _serial(args.out / "serial", args.items, threads=None))
     rows = [json.loads(line) for line in (args.out / "batch" / "index.jsonl").read_text().splitlines()]
     per_item = sum(r["seconds"] for r in rows) / len(rows)
+    stage_s = {k: round(sum(r["timings_s"].get(k, 0.0) for r in rows) / len(rows), 2) for k in rows[0]["timings_s"]}
     result = {"items": args.items, "workers": args.workers, "cpus": os.cpu_count(),
-              "serial_s": round(serial_s, 1), "batch_s": round(batch_s, 1),
-              "serial_items_per_min": round(60 * args.items / serial_s, 2),
-              "batch_items_per_min": round(60 * args.items / batch_s, 2),
-              "speedup": round(serial_s / batch_s, 2),
-              "worker_item_s_mean": round(per_item, 2),
+              "wall_s": {k: round(v, 1) for k, v in arms.items()},
+              "items_per_min": {k: round(60 * args.items / v, 2) for k, v in arms.items()},
+              "batch_speedup_over": {k: round(v / arms["batch"], 2) for k, v in arms.items()},
+              "worker_item_s_mean": round(per_item, 2), "worker_stage_s_mean": stage_s,
               "worker_peak_rss_mib": sorted(round(v / _MIB) for v in rss.values()),
-              "loadavg_before": [round(v, 2) for v in load_before], "loadavg_after": [round(v, 2) for v in load_after]}
+              "loadavg_1_5_15_before_after": loads}
     (args.out / "result.json").write_text(json.dumps(result, indent=1))
     print(json.dumps(result, indent=1))
 

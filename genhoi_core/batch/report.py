@@ -26,6 +26,7 @@ SHEET_ITEMS = 6  # thumbnails in each of the best / worst rows
 _DPI = 100
 _BAR_RGB = (0.20, 0.45, 0.85)
 _TEXT_WIDTH = 38  # characters of a prompt shown as a bar label
+_LABEL_INSIDE_PCT = 85.0  # bars longer than this carry their label inside
 
 
 def _finite(values) -> list[float]:
@@ -53,7 +54,7 @@ def _figure(width_in: float, height_in: float):
 def _rate_chart(path: Path, title: str, groups: dict[str, list[bool]]) -> None:
     labels = sorted(groups)
     rates = [100.0 * np.mean(groups[k]) for k in labels]
-    fig = _figure(6.4, 0.9 + 0.32 * len(labels))
+    fig = _figure(5.6, 0.9 + 0.32 * len(labels))
     ax = fig.add_subplot(1, 1, 1)
     y = np.arange(len(labels))
     ax.barh(y, rates, color=_BAR_RGB)
@@ -64,7 +65,9 @@ def _rate_chart(path: Path, title: str, groups: dict[str, list[bool]]) -> None:
     ax.set_xlabel("% of items")
     ax.set_title(title, fontsize=10)
     for yi, rate in zip(y, rates):
-        ax.text(min(rate + 1, 92), yi, f"{rate:.0f}%", va="center", fontsize=8)
+        inside = rate > _LABEL_INSIDE_PCT  # a label past the bar's end would leave the axes
+        ax.text(rate - 1 if inside else rate + 1, yi, f"{rate:.0f}%", va="center", fontsize=8,
+                ha="right" if inside else "left", color="white" if inside else "black")
     fig.tight_layout()
     fig.savefig(path)
 
@@ -86,13 +89,18 @@ def _histogram(path: Path, title: str, values: list[float], unit: str) -> None:
     fig.savefig(path)
 
 
+def _cm(metrics: dict, name: str) -> str:
+    value = metrics.get(name)
+    return "n/a" if value is None else f"{value:.1f} cm"
+
+
 def _sheet_html(title: str, rows: list[dict]) -> str:
     cells = []
     for row in rows:
         metrics = row.get("metrics") or {}
         caption = (f"<b>{html.escape(row['object'])}</b> seed {row['seed']}<br>{html.escape(row['prompt'])}<br>"
-                   f"{html.escape(row['verdict'])}; pen {metrics.get('max_penetration_cm') or float('nan'):.1f} cm, "
-                   f"track {metrics.get('tracking_position_error_mean_cm') or float('nan'):.1f} cm")
+                   f"{html.escape(row['verdict'])}; penetration {_cm(metrics, 'max_penetration_cm')}, "
+                   f"tracking {_cm(metrics, 'tracking_position_error_mean_cm')}")
         image = (f'<img src="{html.escape(row["thumbnail"])}" alt="{html.escape(row["key"])}">'
                  if row.get("thumbnail") else "<div class='noimg'>no thumbnail</div>")
         cells.append(f"<figure>{image}<figcaption>{caption}</figcaption></figure>")

@@ -103,8 +103,10 @@ class BatchWorker:
                    metrics={k: report_dict[k] for k in REPORT_METRICS},
                    geometric_metrics=evaluate_sequence(seq), compliance=self._compliance(seq),
                    candidates=len(getattr(result, "candidates", None) or [None]),
-                   generation_s=round(result.timings_s.get("total", float("nan")), 3))
+                   timings_s={k: round(v, 3) for k, v in result.timings_s.items()})
+        checked = time.perf_counter()
         thumbnail = self._thumbnail(seq) if self.thumbnails else None
+        row["timings_s"]["thumbnail"] = round(time.perf_counter() - checked, 3)
         row["seconds"] = round(time.perf_counter() - started, 3)
         return ItemResult(row, seq, thumbnail)
 
