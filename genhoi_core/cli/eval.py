@@ -69,6 +69,27 @@ def add_parser(subparsers) -> None:
     gen.add_argument("--seed", type=int, default=0, help="base seed (sequence i uses seed + i)")
     gen.add_argument("--out", default=None, help="write results JSON and Markdown here")
     gen.set_defaults(func=_generation)
+    plaus = commands.add_parser(
+        "plausibility", help="how often default `genhoi generate` passes its MuJoCo check (splits + held-out set)",
+        description="Run default `genhoi generate` (motion from the prior, DDIM-50 + guidance, finishing, best of "
+                    "--candidates) on the first --count (text, object) pairs of the unseen and cross-dataset "
+                    "test splits (built into --data-dir if absent) and on the developers' held-out set (trimesh "
+                    "primitives and pybullet_data meshes in no split, 0.2-0.8 m, written to --data-dir/heldout, "
+                    "prompts of every interaction type). Reports the fraction passing the MuJoCo check, the "
+                    "failure reasons, keyframe seams, bone-length range and untouched-motion frames. Writes "
+                    "OUT/plausibility.md and OUT/plausibility.json. About 5-10 s per result on 2 CPU cores.")
+    plaus.add_argument("--out", required=True, metavar="DIR", help="write plausibility.md/.json here")
+    plaus.add_argument("--data-dir", default=None, metavar="DIR", help="test splits and held-out meshes "
+                       "(default: OUT/data)")
+    plaus.add_argument("--count", type=int, default=24, metavar="N", help="results per split (default 24)")
+    plaus.add_argument("--per-object", type=int, default=3, metavar="N",
+                       help="interaction types per held-out object (default 3: 48 results)")
+    plaus.add_argument("--sets", default="unseen,cross_dataset,heldout",
+                       help="comma-separated sets among seen, unseen, cross_dataset, heldout")
+    plaus.add_argument("--candidates", type=int, default=4, metavar="N", help="best-of-N (default 4)")
+    plaus.add_argument("--weights", default=None, metavar="DIR", help="weights dir (default: the shipped weights)")
+    plaus.add_argument("--seed", type=int, default=0, help="base seed: result i uses seed + i (default 0)")
+    plaus.set_defaults(func=_plausibility)
 
 
 def _tables(args) -> int:
@@ -213,4 +234,46 @@ def _generation(args) -> int:
         out.mkdir(parents=True, exist_ok=True)
         atomic_write_text(out / "generation.json", json.dumps(results, indent=2, default=float))
         atomic_write_text(out / "generation.md", table)
+    return 0
+
+
+def _plausibility(args) -> int:
+    import shlex
+    import sys
+
+    from genhoi_core.data.store import HOIStore
+    from genhoi_core.evaluation import plausibility as plaus
+    from genhoi_core.evaluation.tables import TEST_SPLITS, ensure_split
+    from genhoi_core.pipeline import GenHOIPipeline
+
+    out = Path(args.out)
+    data_dir = Path(args.data_dir) if args.data_dir else out / "data"
+    wanted = [name.strip() for name in args.sets.split(",") if name.strip()]
+    splits = {s.name: s for s in TEST_SPLITS}
+    unknown = [n for n in wanted if n not in splits and n != "heldout"]
+    if unknown:
+        from genhoi_core.errors import GenHOIError
+
+        raise GenHOIError(f"unknown set(s) {unknown}; valid sets are {', '.join([*splits, 'heldout'])}")
+    items = []
+    for name in wanted:
+        if name == "heldout":
+            items += plaus.heldout_plausibility_items(data_dir / "heldout", per_object=args.per_object,
+                                                      seed=args.seed)
+        else:
+            store = HOIStore(ensure_split(data_dir, splits[name], max(args.count, 2)))
+            items += plaus.split_items(name, store, args.count, seed=args.seed)
+    pipeline = GenHOIPipeline.from_pretrained(args.weights)
+
+    def progress(done, total, row):
+        print(f"[{done}/{total}] {row['set']} {row['object']} {row['kind']}: "
+              f"{'plausible' if row['plausible'] else 'implausible'} ({row['wall_s']:.1f} s)", flush=True)
+
+    report = plaus.run(pipeline, items, candidates=args.candidates, progress=progress)
+    command = "genhoi " + " ".join(shlex.quote(a) for a in sys.argv[1:])
+    out.mkdir(parents=True, exist_ok=True)
+    atomic_write_text(out / "plausibility.json", json.dumps({**report, "command": command}, indent=2))
+    text = plaus.markdown(report, command=command)
+    atomic_write_text(out / "plausibility.md", text)
+    print(text)
     return 0

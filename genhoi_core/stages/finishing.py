@@ -215,8 +215,20 @@ def grasp_points(tmesh, directions_local: np.ndarray, origin: np.ndarray) -> tup
 # ----------------------------------------------------------------------------- body
 
 def _pose(root: np.ndarray, local_rot: np.ndarray, offsets: np.ndarray):
-    joints, global_rot = skeleton.forward_kinematics(root, local_rot, offsets)
-    return np.asarray(joints, np.float64), np.asarray(global_rot, np.float64)
+    """(T, 24, 3) joints and (T, 22, 3, 3) global rotations: numpy FK (this stage calls it often)."""
+    global_rot = np.empty_like(local_rot)
+    global_rot[:, 0] = local_rot[:, 0]
+    for j in range(1, skeleton.NUM_ROTATED_JOINTS):
+        global_rot[:, j] = global_rot[:, skeleton.PARENTS[j]] @ local_rot[:, j]
+    return M.fk_numpy(root, global_rot, offsets), global_rot
+
+
+def _to_local(global_rot: np.ndarray) -> np.ndarray:
+    parents = list(skeleton.PARENTS[1:skeleton.NUM_ROTATED_JOINTS])
+    local = np.empty_like(global_rot)
+    local[:, 0] = global_rot[:, 0]
+    local[:, 1:] = np.swapaxes(global_rot[:, parents], -1, -2) @ global_rot[:, 1:]
+    return local
 
 
 def _foot_bottoms(joints: np.ndarray, global_rot: np.ndarray, offsets: np.ndarray) -> np.ndarray:
@@ -233,9 +245,8 @@ def _foot_bottoms(joints: np.ndarray, global_rot: np.ndarray, offsets: np.ndarra
     return np.min(lows, axis=0)
 
 
-def _capsule_axes(joints: np.ndarray, local_rot: np.ndarray, offsets: np.ndarray) -> np.ndarray:
+def _capsule_axes(joints: np.ndarray, global_rot: np.ndarray, offsets: np.ndarray) -> np.ndarray:
     """(T, P, S, 3) points along every body capsule's axis."""
-    _, global_rot = _pose(joints[:, 0], local_rot, offsets)
     rest = skeleton.rest_joints(offsets)
     ends = body.capsule_endpoints_rest(offsets)
     drivers = body.part_drivers()
@@ -245,9 +256,9 @@ def _capsule_axes(joints: np.ndarray, local_rot: np.ndarray, offsets: np.ndarray
     return posed[:, :, :1] + u * (posed[:, :, 1:] - posed[:, :, :1])
 
 
-def _body_depth(sdf: GridSDF, joints, local_rot, offsets, obj_pos, obj_rot, hand_weight) -> np.ndarray:
+def _body_depth(sdf: GridSDF, joints, global_rot, offsets, obj_pos, obj_rot, hand_weight) -> np.ndarray:
     """(T,) deepest body capsule inside the object (m, <= 0 when clear); holding hands excluded."""
-    axes = _capsule_axes(joints, local_rot, offsets)
+    axes = _capsule_axes(joints, global_rot, offsets)
     in_object = np.einsum("tji,tpsj->tpsi", obj_rot, axes - obj_pos[:, None, None])
     depth = body.capsule_radii()[None, :, None] - sdf(in_object)  # (T, P, S)
     depth = depth.max(axis=2)
@@ -266,7 +277,7 @@ def solve_arms(limbs: M.Limbs, joints: np.ndarray, global_rot: np.ndarray, root:
     """Re-solve both arms so the hand joints reach ``hand_target`` where ``weight`` (T, 2) is 1.
 
     Between 0 and 1 the wrist goal and rotation blend from the arm's own motion.
-    Returns the new (T, 22, 3, 3) local rotations and (T, 24, 3) joints.
+    Returns the new (T, 22, 3, 3) local rotations, (T, 24, 3) joints and global rotations.
     """
     G = global_rot.copy()
     fwd = G[:, 0, :, 0] * np.array([1.0, 1.0, 0.0])
@@ -291,9 +302,7 @@ def solve_arms(limbs: M.Limbs, joints: np.ndarray, global_rot: np.ndarray, root:
         G[rows, _SHOULDERS[s]] = M.align(o[_ELBOWS[s]], rest_hinge, elbow[rows, s] - shoulder[rows, s], hinge[rows, s])
         G[rows, _ELBOWS[s]] = M.align(o[_WRISTS[s]], rest_hinge, wr[rows, s] - elbow[rows, s], hinge[rows, s])
         G[rows, _WRISTS[s]] = rot[rows, s]
-    local = skeleton.global_to_local_rotations(G)
-    new_joints, _ = _pose(root, local, o)
-    return local, new_joints
+    return _to_local(G), M.fk_numpy(root, G, o), G
 
 
 def _arm_targets(limbs, joints, s, e, T, hands, grasp_local, normal_local, obj_pos, obj_yaw, tilt, config):
@@ -335,8 +344,8 @@ def _arm_depth(sdf, limbs, joints, global_rot, root, local_rot, offsets, hand_ta
     ht, hr, wt = hand_target[idx].copy(), hand_rot[idx].copy(), weight[idx].copy()
     for j, k in enumerate(hands):
         ht[:, k], hr[:, k], wt[:, k] = target[:, j], rot[:, j], np.maximum(wt[:, k], w)
-    local, posed = solve_arms(limbs, joints[idx], global_rot[idx], root[idx], ht, hr, wt)
-    axes = _capsule_axes(posed, local, offsets)
+    _, posed, posed_rot = solve_arms(limbs, joints[idx], global_rot[idx], root[idx], ht, hr, wt)
+    axes = _capsule_axes(posed, posed_rot, offsets)
     held = np.clip(idx, idx[w >= 1].min(), idx[w >= 1].max())  # the object rests at the phase's ends
     obj_rot = np.einsum("tij,jk->tik", _rz(obj_yaw[held]), tilt)
     in_object = np.einsum("tji,tpsj->tpsi", obj_rot, axes - obj_pos[held, None, None])
@@ -461,8 +470,8 @@ def finish(seq: HOISequence, mesh=None, *, config: FinishingConfig | None = None
     own_rot = local_rot
     for _ in range(_CLEARANCE_ITERATIONS):
         joints, global_rot = _pose(root, own_rot, offsets)
-        local_rot, joints = solve_arms(limbs, joints, global_rot, root, hand_target, hand_rot, weight)
-        depth = _body_depth(sdf, joints, local_rot, offsets, obj_pos, obj_rot, weight)
+        local_rot, joints, arm_rot = solve_arms(limbs, joints, global_rot, root, hand_target, hand_rot, weight)
+        depth = _body_depth(sdf, joints, arm_rot, offsets, obj_pos, obj_rot, weight)
         if depth.max() <= 0.0:
             break
         away = (root - obj_pos) * np.array([1.0, 1.0, 0.0])
@@ -471,7 +480,7 @@ def finish(seq: HOISequence, mesh=None, *, config: FinishingConfig | None = None
         root = root + away * need[:, None]
     else:
         joints, global_rot = _pose(root, own_rot, offsets)
-        local_rot, joints = solve_arms(limbs, joints, global_rot, root, hand_target, hand_rot, weight)
+        local_rot, joints, _ = solve_arms(limbs, joints, global_rot, root, hand_target, hand_rot, weight)
     contacts = np.asarray(seq.contacts, np.float64).copy()
     contacts[:, :2] = labels
     metadata = dict(seq.metadata)

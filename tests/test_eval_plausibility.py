@@ -1,0 +1,56 @@
+"""genhoi eval plausibility: the held-out set and the per-set summary, with a tiny untrained pipeline."""
+
+import numpy as np
+import pytest
+import torch
+
+from genhoi_core.evaluation import plausibility as plaus
+from genhoi_core.evaluation.heldout import EXTENT_RANGE_M, PROMPTS, heldout_items
+from genhoi_core.geometry.mesh import ObjectMesh
+from genhoi_core.models.anchornet import AnchorNet, AnchorNetConfig
+from genhoi_core.models.contactdm import ContactDM, ContactDMConfig
+from genhoi_core.models.guidance import GuidanceConfig
+from genhoi_core.pipeline import GenHOIPipeline, SamplerOptions
+from genhoi_core.representation import FEATURE_DIM, FeatureNormalizer
+
+
+@pytest.fixture(scope="module")
+def heldout(tmp_path_factory):
+    return heldout_items(tmp_path_factory.mktemp("heldout"), per_object=3)
+
+
+def test_heldout_set_covers_every_type_with_user_mesh_files(heldout):
+    objects = {it.obj.name: it.obj for it in heldout}
+    assert len(objects) == 16 and len(heldout) == 48
+    assert {it.interaction for it in heldout} == set(PROMPTS)
+    assert {p.path.suffix for p in objects.values()} == {".obj", ".stl"}
+    for obj in objects.values():
+        mesh = ObjectMesh.load(obj.path)  # the file a user would pass
+        assert EXTENT_RANGE_M[0] - 1e-6 <= mesh.max_extent <= EXTENT_RANGE_M[1] + 1e-6
+    # None of them is a library or split object: their names are ours, the random_urdfs ones are >= 500.
+    assert all(int(n.split("_")[1]) >= 500 for n in objects if n.startswith("random_"))
+
+
+FAST = SamplerOptions(steps=4, guidance=GuidanceConfig(last_steps=1, iterations=1))
+
+
+def test_run_reports_every_result_and_summarises_per_set(heldout):
+    torch.manual_seed(0)
+    norm = FeatureNormalizer(mean=torch.zeros(FEATURE_DIM), std=torch.ones(FEATURE_DIM))
+    tiny = dict(d_model=32, num_layers=1, num_heads=2, contact_feature_dim=32)
+    pipe = GenHOIPipeline(anchornet=AnchorNet(AnchorNetConfig.small(feature_dim=32, hidden_dim=32)),
+                          contactdm=ContactDM(ContactDMConfig.small(**tiny)), contactdm_normalizer=norm,
+                          prior=ContactDM(ContactDMConfig.without_contact_awareness(**tiny)), prior_normalizer=norm)
+    items = plaus.heldout_plausibility_items(heldout[0].obj.path.parent, per_object=1)[:2]
+    seen = []
+    report = plaus.run(pipe, items, candidates=2, sampler=FAST,
+                       progress=lambda done, total, row: seen.append((done, total)))
+    assert seen == [(1, 2), (2, 2)]
+    rows = report["rows"]
+    assert [r["object"] for r in rows] == [items[0].object_name, items[1].object_name]
+    assert all(r["candidates_plausible"] in (0, 1, 2) for r in rows)
+    assert all(r["bone_length_range_cm"] < 0.1 for r in rows)  # the finished body is one body
+    summary = report["sets"]["heldout"]
+    assert summary["count"] == 2 and summary["plausible"] == np.mean([r["plausible"] for r in rows])
+    text = plaus.markdown(report, command="genhoi eval plausibility --out x")
+    assert "| heldout | 2 |" in text and "best of 2" in text
