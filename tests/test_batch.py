@@ -21,7 +21,7 @@ import trimesh
 from genhoi_core.batch import (BatchIndex, BatchSpecError, RunnerConfig, export_flat, iter_sequences, load_flat,
                                load_spec, read_index, run_batch, write_report)
 from genhoi_core.batch.spec import BatchOptions
-from genhoi_core.errors import FileFormatError
+from genhoi_core.errors import FileFormatError, GenHOIError
 from genhoi_core.sequence import HOISequence
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -248,3 +248,11 @@ def test_dead_worker_is_replaced_and_its_task_retried(tmp_path, tiny_weights, lo
     assert [r["status"] for r in flat_rows] == ["error"] * 2 and "flat" in flat_rows[0]["reasons"][0].lower()
     for row in boxes:  # --keep plausible: only plausible sequences are written
         assert (row["file"] is not None) == (row["verdict"] == "plausible") == (row["status"] == "kept")
+
+
+def test_workers_that_cannot_load_their_models_stop_the_job_with_the_reason(tmp_path, local_ray):
+    _write_box(tmp_path / "box.obj")
+    spec = load_spec(_spec(tmp_path, "objects: [box.obj]\nprompts: ['lift the {noun}']\n" + OPTIONS))
+    with pytest.raises(GenHOIError, match="batch workers could not start: .*anchornet_small"):
+        run_batch(spec, tmp_path / "out", RunnerConfig(workers=1, weights_dir=str(tmp_path / "no_weights")))
+    assert read_index(tmp_path / "out" / "index.jsonl") == []  # nothing was recorded as done

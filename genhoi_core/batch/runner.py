@@ -94,8 +94,8 @@ def _connect(config: RunnerConfig) -> int:
         else:
             ray.init(num_cpus=config.workers or os.cpu_count() or 1, include_dashboard=False,
                      logging_level="WARNING")
-    cpus = int(ray.available_resources().get("CPU", 1))
-    return config.workers or max(1, cpus)
+    resource = "GPU" if str(config.device).startswith("cuda") else "CPU"  # one actor per GPU or per core
+    return config.workers or max(1, int(ray.available_resources().get(resource, 1)))
 
 
 def object_dir_name(name: str) -> str:
@@ -121,6 +121,9 @@ class _Pool:
             # The models did not load (bad --weights, missing files): no point in retrying items.
             cause = getattr(err, "cause", None) or err
             raise GenHOIError(f"batch workers could not start: {_one_line(cause)}") from None
+        except self.ray.exceptions.GetTimeoutError:
+            raise GenHOIError(f"batch workers did not start within {_READY_TIMEOUT_S:.0f} s (does the cluster "
+                              "have a free CPU, or GPU with --device cuda, per worker?)") from None
 
     def replace(self, slot: int) -> None:
         self.ray.kill(self.actors[slot], no_restart=True)
