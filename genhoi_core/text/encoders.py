@@ -73,10 +73,12 @@ class MiniLMTextEncoder:
             if self._disk is not None:
                 for text, value in zip(missing, emb):
                     self._disk.put(text, value.numpy())
+        # gather before a clear: texts that were cached (not in ``found``) would be lost with it
+        rows = [found[t] if t in found else self._cache[t] for t in texts]
         if len(self._cache) + len(found) > self._cache_size:
             self._cache.clear()
         self._cache.update(found)
-        return torch.stack([self._cache[t] for t in texts]) if texts else torch.zeros(0, self.dim)
+        return torch.stack(rows) if texts else torch.zeros(0, self.dim)
 
 
 def _weights_identity(name: str) -> str:
