@@ -35,7 +35,12 @@ def spoiled(ground_truth) -> HOISequence:
     joints = seq.joints + rng.normal(0.0, 0.02, seq.joints.shape)
     object_pos = seq.object_pos + np.linspace(0.0, 0.3, seq.num_frames)[:, None] * [1.0, 0.5, 0.0]
     object_pos[KEYFRAMES] += [0.12, -0.08, 0.05]
-    return HOISequence(joints=joints, local_rot6d=seq.local_rot6d, root_pos=seq.root_pos, object_pos=object_pos,
+    # Arms that wobble (3 deg per frame at shoulders and elbows): the hands are not on a grasp.
+    local = rotations.rot6d_to_matrix(seq.local_rot6d.astype(np.float64))
+    wobble = rotations.axis_angle_to_matrix(rng.normal(0.0, np.radians(3.0), (seq.num_frames, 4, 3)))
+    local[:, [16, 17, 18, 19]] = local[:, [16, 17, 18, 19]] @ wobble
+    return HOISequence(joints=joints, local_rot6d=rotations.matrix_to_rot6d(local), root_pos=seq.root_pos,
+                       object_pos=object_pos,
                        object_rot=seq.object_rot, contacts=seq.contacts, fps=seq.fps, text=seq.text,
                        object_mesh=seq.object_mesh, rest_offsets=seq.rest_offsets)
 
@@ -86,6 +91,9 @@ def test_grasp_is_rigid_in_the_object_frame_during_each_phase(finished):
             assert np.ptp(local[:, k], axis=0).max() < 2e-3  # metres
         labels = finished.contacts[frames, :2] > 0.5
         assert labels[:, phase["hands"]].all()
+        # Palms on the surface: the hand joints sit the palm offset (3.3 cm) out of the object.
+        gap = finished.object_mesh.signed_distance(local[:, phase["hands"]].reshape(-1, 3).astype(np.float64))
+        assert np.all((np.asarray(gap) > 0.025) & (np.asarray(gap) < 0.045))
 
 
 def test_finished_sequence_is_plausible_and_still_lifts(ground_truth, finished):

@@ -71,6 +71,7 @@ class FinishingConfig:
     lift_min_rise: float = 0.08  # m; a phase lifts the object when ContactDM raises it at least this much
     # Grasp heights tried, as fractions of the object's height; the one whose arms stay out of the object wins.
     grasp_height_fractions: tuple[float, ...] = (0.7, 0.5, 0.85)
+    path_smoothing_frames: float = 2.0  # Gaussian sigma (frames) of the object's path
 
     def __post_init__(self):
         for name in ("min_phase_frames", "max_gap_frames", "reach_frames"):
@@ -399,13 +400,14 @@ def finish(seq: HOISequence, mesh=None, *, config: FinishingConfig | None = None
         obj_pos[:] = [net_pos[0, 0], net_pos[0, 1], upright_z]
         obj_yaw[:] = _yaw_of_object(net_rot[0], rest.tilt)
     cursor = 0
+    starts = []  # where each phase finds the object (m)
     for i, phase in enumerate(phases):
         s, e = phase.start, phase.stop
-        hands = list(phase.hands)
-        origin = hands_now[:, hands].mean(axis=1)  # (T, 3) the holding hands' frame origin
-        if i == 0:  # the object waits where the first grasp will find it, on the floor
-            yaw0 = _yaw_of_object(net_rot[s], rest.tilt)
-            if len(hands) == 2:
+        origin = hands_now[:, list(phase.hands)].mean(axis=1)  # (T, 3) the holding hands' frame origin
+        if i == 0:  # the object waits where the first grasp will find it, on the floor, square to the body
+            quarter = np.pi / 2
+            yaw0 = float(heading[s] + quarter * np.round((_yaw_of_object(net_rot[s], rest.tilt) - heading[s]) / quarter))
+            if len(phase.hands) == 2:
                 xy = origin[s, :2]
             else:  # one hand touches the side of the object facing it
                 toward = M.normalize(np.r_[origin[s, :2] - root[s, :2], 0.0])
@@ -414,6 +416,8 @@ def finish(seq: HOISequence, mesh=None, *, config: FinishingConfig | None = None
             start_pos = np.array([xy[0], xy[1], upright_z])
         else:
             start_pos, yaw0 = obj_pos[cursor - 1].copy(), float(obj_yaw[cursor - 1])  # where the last phase left it
+        start_pos[2] = upright_z
+        starts.append(start_pos)
         obj_pos[cursor:s] = start_pos
         obj_yaw[cursor:s] = yaw0
 
@@ -433,10 +437,28 @@ def finish(seq: HOISequence, mesh=None, *, config: FinishingConfig | None = None
             follow[:, 2] = upright_z
         obj_pos[s:e], obj_yaw[s:e] = follow, yaw_t
         cursor = e
+    if phases:
+        obj_pos[cursor:] = obj_pos[cursor - 1]
+        obj_pos[cursor:, 2] = upright_z
+        obj_yaw[cursor:] = obj_yaw[cursor - 1]
+    # The hands follow the object (the arms are solved onto it below), so its path may be smoothed: the
+    # start and stop of each carry become a short ramp instead of a velocity step, and hand jitter is gone.
+    # Rest frames keep their exact pose: the object does not move before a grasp or after a release.
+    held = np.zeros(T, bool)
+    for phase in phases:
+        held[phase.start:phase.stop] = True
+    obj_pos = np.where(held[:, None], M.gaussian_smooth(obj_pos, config.path_smoothing_frames), obj_pos)
+    obj_pos[:, 2] = np.maximum(obj_pos[:, 2], upright_z)
+    obj_yaw = np.unwrap(obj_yaw)
+    obj_yaw = np.where(held, M.gaussian_smooth(obj_yaw, config.path_smoothing_frames), obj_yaw)
 
+    for phase, start_pos in zip(phases, starts):
+        s, e = phase.start, phase.stop
+        hands = list(phase.hands)
+        origin = hands_now[:, hands].mean(axis=1)
         # Grasp points fixed in the object frame for the whole phase: of the candidate heights, the one
         # whose arms stay farthest out of the object.
-        obj_rot_s = _rz(yaw0) @ rest.tilt
+        obj_rot_s = _rz(obj_yaw[s]) @ rest.tilt
         if len(hands) == 2:
             lateral_world = _rz(heading[s]) @ np.array([0.0, 1.0, 0.0])
             dirs_world = np.stack([lateral_world, -lateral_world])
@@ -460,10 +482,6 @@ def finish(seq: HOISequence, mesh=None, *, config: FinishingConfig | None = None
             hand_rot[idx, k] = rot[:, j]
             weight[idx, k] = np.maximum(weight[idx, k], w)
             labels[s:e, k] = 1.0
-    if phases:
-        obj_pos[cursor:] = obj_pos[cursor - 1]
-        obj_pos[cursor:, 2] = upright_z
-        obj_yaw[cursor:] = obj_yaw[cursor - 1]
 
     # 4. Arms onto the grasps; the body steps back wherever it would be inside the object.
     obj_rot = np.einsum("tij,jk->tik", _rz(obj_yaw), rest.tilt)
