@@ -50,7 +50,7 @@ def add_parser(subparsers) -> None:
     parser.add_argument("--no-finishing", action="store_true",
                         help="skip stage 3's contact-consistent finishing (the raw ContactDM output; for ablations)")
     parser.add_argument("--no-sim", action="store_true",
-                        help="skip the MuJoCo check (then the first candidate is kept unchecked)")
+                        help="skip the MuJoCo check (then best-of-N cannot choose: one candidate, unchecked)")
     parser.set_defaults(func=run)
 
 
@@ -160,7 +160,8 @@ def run(args) -> int:
         progress = _StageProgress()
         result = pipeline.generate(args.text, mesh, motion=motion, motion_source=args.motion_source,
                                    num_frames=args.frames, seed=args.seed, sampler=sampler, callback=progress,
-                                   candidates=args.candidates, finishing=not args.no_finishing,
+                                   candidates=1 if args.no_sim else args.candidates,
+                                   finishing=not args.no_finishing,
                                    verify_physics=not args.no_sim)
         progress.close()
         seq = result.sequence
