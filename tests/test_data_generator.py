@@ -29,11 +29,18 @@ def test_sample_covers_every_interaction(sample):
         assert seq.metadata["interaction"] == inter and seq.metadata["seed"] == seed
         assert seq.metadata["split"] == split
         assert seq.object_mesh is not None and seq.object_mesh_uri
-        assert seq.contacts[:, :2].max() == 1.0  # every interaction has hand contact
+        if inter == "kick":  # the foot drives the object, no hand touches it
+            side, c0, c1 = seq.metadata["foot_contact_interval"]
+            assert side in (0, 1) and 0 < c0 < c1 < seq.num_frames and seq.contacts[:, :2].max() == 0.0
+            assert seq.contacts[c0:c1, 2 + side].max() == 0.0  # the kicking foot is off the floor
+        else:
+            assert seq.contacts[:, :2].max() == 1.0  # every other interaction has hand contact
 
 
 def test_contact_hand_on_the_surface_and_no_penetration(sample):
     for inter, seed, split, seq, c in sample:
+        if inter == "kick":  # no hand contact to measure (the foot's penetration is checked at generation)
+            continue
         assert c["contact_dist_max"] <= 0.04, (inter, seed, c)  # within the 5 cm rule, with margin
         assert c["contact_dist_min"] >= 0.02, (inter, seed, c)  # the palm is not inside
         assert c["penetration_max"] < 0.01, (inter, seed, c)  # hand capsule min SDF > -1 cm

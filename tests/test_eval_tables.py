@@ -5,6 +5,7 @@ import json
 import pytest
 import torch
 
+from genhoi_core.data import INTERACTIONS
 from genhoi_core.data.build import build_dataset
 from genhoi_core.errors import GenHOIError
 from genhoi_core.evaluation.tables import (ABLATIONS, EvalPlan, EvalSplit, ensure_split, run_tables,
@@ -57,6 +58,16 @@ def test_tables_one_to_five_end_to_end(tmp_path):
             assert 0.0 <= row["mean"]["r_precision_top3"] <= 1.0 and row["mean"]["fid"] >= 0.0
         # interpolation keeps the ground-truth human exactly
         assert rows["interpolation"]["mean"]["mpjpe_cm"] == pytest.approx(0.0, abs=1e-6)
+        for row in rows.values():  # CHOIS-floor FS beside the z = 0 one, symmetric O_obj, text compliance
+            mean = row["mean"]
+            assert mean["foot_sliding_chois_cm"] >= 0.0 and mean["foot_sliding_cm"] >= 0.0
+            assert 0.0 <= mean["o_obj_sym"] <= mean["o_obj"] + 1e-9
+            assert 0.0 <= mean["text_compliance"] <= 1.0
+            by_type = row["compliance_by_type"]
+            assert sum(v["count"] for v in by_type.values()) == 2 and set(by_type) <= set(INTERACTIONS)
+        gt_comp = report["ground_truth_compliance"][split]
+        assert sum(v["count"] for v in gt_comp.values()) == 2
+        assert all(v["rate"] == 1.0 for v in gt_comp.values())  # the rules hold on the generator's data
     # the split was built deterministically from its seed
     assert json.loads((tmp_path / "data" / "test_unseen" / "manifest.json").read_text())["seed"] == 2
 
@@ -65,6 +76,8 @@ def test_tables_one_to_five_end_to_end(tmp_path):
     for title in ("Table 1", "Table 2", "Table 3", "Table 4", "Table 5", "genhoi eval --out out"):
         assert title in text
     assert "K = 8" in text and "uniform sampling + cross-attention" in text
+    assert "FS (cm, CHOIS floor)" in text and "FS (cm, z = 0)" in text and "O_obj (sym.)" in text
+    assert text.count("Text compliance per interaction type") == 3 and "ground truth (the rule" in text
     assert json.loads(json_path.read_text())["plan"]["num_sequences"] == 2
     assert tables_markdown(report, command="x").count("| GenHOI (full) |") == 3
 

@@ -26,6 +26,7 @@ _PRESETS = ("small", "paper")
 _VARIANT_HELP = {
     "full": "the full contact-aware model (default)",
     "wo_ca": "without the Contact-Aware encoder/attention and keyframe poses (text + object only)",
+    "wo_ca_keyframes": "the paper's w/o CA: no Contact-Aware encoder/attention, with the keyframe poses",
     "uniform": "uniform instead of KNN human-point sampling in the contact encoder",
     "additive": "additive fusion of the keyframe features instead of cross-attention",
     "k1": "K = 1 keyframe", "k3": "K = 3 keyframes", "k8": "K = 8 keyframes",

@@ -16,7 +16,7 @@ import numpy as np
 from genhoi_core.data import motion as M
 from genhoi_core.data import objects as O
 from genhoi_core.data import text as TX
-from genhoi_core.data.interactions import PlanError, body_penetration, execute
+from genhoi_core.data.interactions import PlanError, body_penetration, execute, support_penetration
 from genhoi_core.data.types import INTERACTIONS, TRAINING_INTERACTIONS, get_type
 from genhoi_core.errors import GenHOIError
 from genhoi_core.sequence import HOISequence
@@ -84,6 +84,10 @@ def _attempt(obj, interaction, sub, T, *, scripts=None):
         raise PlanError(f"body penetrates the held object by {pen_held:.3f} m")
     if pen_free > MAX_FREE_PENETRATION:
         raise PlanError(f"body runs into the free object by {pen_free:.3f} m")
+    if script.support is not None:
+        body_depth, obj_depth = support_penetration(limbs, exe.pose, script, obj)
+        if max(body_depth, obj_depth) > MAX_FREE_PENETRATION:
+            raise PlanError(f"body/object run into the support by {max(body_depth, obj_depth):.3f} m")
     return shape, limbs, script, exe
 
 
@@ -163,6 +167,10 @@ def _build(seed, split, obj, interaction, shape, limbs, script, exe, rng, num_fr
         "contact_intervals": _jsonable([list(c) if c is not None else None for c in script.contact]),
         "max_contact_error_m": exe.max_contact_error,
     }
+    if script.support is not None:  # place_at_height: the box the object ends on (not in the MuJoCo scene)
+        metadata["support"] = {k: [float(x) for x in v] for k, v in script.support.items()}
+    if script.foot is not None:  # kick: [foot side (0 left, 1 right), c0, c1], foot on the object for c0 <= t < c1
+        metadata["foot_contact_interval"] = [script.foot.side, *script.foot.contact]
     root, local, obj_pos, obj_rot, contacts = pose.root_pos, pose.local_rot, script.obj_pos, script.obj_rot, \
         exe.contacts
     if abs(fps - GENERATOR_FPS) > 1e-9 or len(root) != num_frames:
@@ -220,8 +228,8 @@ def physical_checks(seq: HOISequence, surface=None, *, sdf=None, frame_stride: i
     contact_dist_max: largest hand-joint distance to the object surface over labelled hand-contact frames.
     contact_dist_min: smallest such distance.
     penetration_max: deepest hand-capsule surface point inside the object during contact (>= 0).
-    float_max / slide_max: when no hand touches, the lowest object point's |height| and the object's
-        per-frame displacement.
+    float_max / slide_max: when no hand (nor, for a kick, the foot of ``foot_contact_interval`` in the
+        metadata) touches, the lowest object point's |height| and the object's per-frame displacement.
     foot_sliding: NeMF FS (m/frame).
     """
     from genhoi_core import body
@@ -258,8 +266,17 @@ def physical_checks(seq: HOISequence, surface=None, *, sdf=None, frame_stride: i
         sd = sdf(hp.reshape(-1, 3))
         out["penetration_max"] = max(out["penetration_max"], float(max(0.0, -sd.min())))
     free = seq.contacts[:, :2].max(axis=1) < 0.5
+    foot = seq.metadata.get("foot_contact_interval")
+    if foot is not None:
+        frames = np.arange(seq.num_frames)
+        free &= ~((frames >= foot[1]) & (frames < foot[2]))
     verts = np.asarray(mesh.vertices)
     lowest = np.einsum("tij,nj->tni", R, verts)[..., 2].min(axis=1) + p[:, 2]
+    support = seq.metadata.get("support")
+    if support is not None:  # over the support box, the object rests on its top instead of the floor
+        c, h = np.asarray(support["center"]), np.asarray(support["half_extents"])
+        over = np.all(np.abs(p[:, :2] - c[:2]) <= h[:2], axis=1)
+        lowest = lowest - np.where(over, c[2] + h[2], 0.0)
     out["float_max"] = float(np.abs(lowest[free]).max()) if free.any() else 0.0
     both_free = free[1:] & free[:-1]
     step = np.linalg.norm(np.diff(p, axis=0), axis=-1)

@@ -59,6 +59,22 @@ class Script:
     contact: list  # [(c0, c1) | None, (c0, c1) | None]; hand in contact for c0 <= t < c1
     reach: int = 15
     params: dict = field(default_factory=dict)  # for the text: direction, side, turn...
+    foot: "FootDrive | None" = None  # a foot that leaves the gait to touch/drive the object (kick)
+    support: dict | None = None  # {"center": (3,), "half_extents": (3,)} world box the object ends on (m)
+
+
+@dataclass
+class FootDrive:
+    """One foot's ankle path while it leaves the gait: it swings to the object, drives it, comes back.
+
+    ``ankle`` (T, 3) world targets are used where ``active``; the foot is off the floor there, and in
+    contact with the object for ``contact[0] <= t < contact[1]`` (the object moves only then).
+    """
+
+    side: int  # 0 left foot, 1 right foot
+    ankle: np.ndarray  # (T, 3)
+    active: np.ndarray  # (T,) bool
+    contact: tuple  # (c0, c1)
 
 
 # --- helpers ---------------------------------------------------------------------------------
@@ -467,13 +483,11 @@ def _grasp_z(b: ScriptBuilder, grasps, t):
 
 # --- execution ---------------------------------------------------------------------------------
 
-def capsule_depth(limbs: M.Limbs, pose: M.PoseResult, script: Script, obj: LibraryObject, frames,
-                  samples: int = 5) -> np.ndarray:
-    """(F, P) depth (m, > 0 inside) of each body capsule's axis samples into the object at ``frames``."""
+def capsule_axis_points(limbs: M.Limbs, pose: M.PoseResult, frames, samples: int = 5):
+    """World samples (F, P, S, 3) along each body capsule's axis at ``frames``, and the radii (P,)."""
     from genhoi_core import body
 
     drivers = body.part_drivers()
-    radii = body.capsule_radii()
     ends = body.capsule_endpoints_rest(limbs.offsets)  # (P, 2, 3)
     rest = M.sk.rest_joints(limbs.offsets)
     s = np.linspace(0, 1, samples)
@@ -482,7 +496,31 @@ def capsule_depth(limbs: M.Limbs, pose: M.PoseResult, script: Script, obj: Libra
     fr = np.asarray(frames)
     J = pose.joints[fr][:, drivers]  # (F, P, 3)
     G = pose.global_rot[fr][:, drivers]  # (F, P, 3, 3)
-    world = J[:, :, None] + np.einsum("fpij,psj->fpsi", G, local)
+    return J[:, :, None] + np.einsum("fpij,psj->fpsi", G, local), body.capsule_radii()
+
+
+def box_sdf(points, center, half):
+    """Signed distance (m) of world points to an axis-aligned box (a support surface)."""
+    q = np.abs(np.asarray(points) - np.asarray(center)) - np.asarray(half)
+    return np.linalg.norm(np.maximum(q, 0.0), axis=-1) + np.minimum(q.max(axis=-1), 0.0)
+
+
+def support_penetration(limbs: M.Limbs, pose: M.PoseResult, script: Script, obj: LibraryObject) -> tuple:
+    """Deepest (body capsules, object vertices) penetration (m, >= 0) into the script's support box."""
+    centre, half = script.support["center"], script.support["half_extents"]
+    fr = np.arange(len(script.yaw))
+    world, radii = capsule_axis_points(limbs, pose, fr)
+    body_depth = float((radii[None, :, None] - box_sdf(world, centre, half)).max())
+    verts = np.einsum("tij,nj->tni", script.obj_rot, obj.vertices) + script.obj_pos[:, None]
+    obj_depth = float(-box_sdf(verts, centre, half).min())
+    return max(0.0, body_depth), max(0.0, obj_depth)
+
+
+def capsule_depth(limbs: M.Limbs, pose: M.PoseResult, script: Script, obj: LibraryObject, frames,
+                  samples: int = 5) -> np.ndarray:
+    """(F, P) depth (m, > 0 inside) of each body capsule's axis samples into the object at ``frames``."""
+    fr = np.asarray(frames)
+    world, radii = capsule_axis_points(limbs, pose, fr, samples)
     R = script.obj_rot[fr]
     p = script.obj_pos[fr]
     loc = np.einsum("fji,fpsj->fpsi", R, world - p[:, None, None])
@@ -519,6 +557,9 @@ def body_penetration(limbs: M.Limbs, pose: M.PoseResult, script: Script, obj: Li
             contact[:, side] = (t >= interval[0]) & (t < interval[1])
     contact = contact[fr]
     held = contact.any(axis=1)
+    if script.foot is not None:  # a foot driving the object holds it as a hand does (the held-body limit)
+        c0, c1 = script.foot.contact
+        held |= (fr >= c0) & (fr < c1)
     hand_idx = [body.part_index(name) for name in body.HAND_PARTS]
     is_hand = np.zeros(depth.shape[1], bool)
     is_hand[hand_idx] = True
@@ -704,6 +745,10 @@ def execute(script: Script, limbs: M.Limbs, rng, obj: LibraryObject | None = Non
     if not feasible.all():
         raise PlanError(f"no posture reaches the hand targets at {int((~feasible).sum())} frames")
     feet = M.plan_gait(limbs, script.root_xy, script.yaw, script.walk_segments, rng)
+    if script.foot is not None:
+        drive = script.foot
+        feet.ankle[drive.active, drive.side] = drive.ankle[drive.active]
+        feet.planted[drive.active, drive.side] = 0.0
     # arm swing while walking with free hands: opposite to the same-side foot
     yaw = script.yaw
     ank_b = _to_body(feet.ankle, script.root_xy[:, None], yaw[:, None])

@@ -116,6 +116,16 @@ def extra_metrics(seq, gt, interaction: str) -> dict[str, float]:
             "text_compliance": float(_compliance.text_compliance(seq, interaction=interaction).passed)}
 
 
+def _object_nouns(seq) -> tuple[str, ...]:
+    """The library object's noun phrases (what its texts call it), or () for an unknown object."""
+    from genhoi_core.data.objects import get_object
+
+    try:
+        return tuple(get_object(seq.metadata["object_name"]).nouns)
+    except (KeyError, GenHOIError):
+        return ()
+
+
 def compliance_by_type(rows, interactions) -> dict[str, dict]:
     """``{type: {"rate": fraction passed, "count": sequences}}`` from per-sequence ``text_compliance``."""
     out: dict[str, dict] = {}
@@ -158,7 +168,7 @@ class TableRunner:
         plan = self.plan
         sampler = sampler_options(plan.steps)
         gt = [store.sequence(i) for i in range(plan.num_sequences)]
-        interactions = self.classifier.classify([s.text for s in gt])
+        interactions = [self.classifier.classify([s.text], nouns=_object_nouns(s))[0] for s in gt]
         self.ground_truth_compliance[name] = compliance_by_type(
             [{"text_compliance": float(_compliance.text_compliance(s, interaction=k).passed)}
              for s, k in zip(gt, interactions)], interactions)

@@ -36,6 +36,7 @@ FOOT_REACH_M = 0.08  # m; a foot joint this close to the object surface touches 
 #   sit inside the foot, a few cm above the sole)
 HAND_REACH_M = 0.05  # m; a hand joint this close to the surface touches it (the CHOIS contact rule)
 MOVE_AFTER_M = 0.15  # m; "kick": the object moves at least this after the foot reached it
+_ENCODE_CHUNK = 512  # texts per encoder call (an encoder's in-memory cache need not hold a whole table)
 _MAX_VERTICES = 1500  # mesh vertices used for the lowest point (a subsample keeps this cheap)
 _SURFACE_SAMPLES = 2048  # surface points for joint-to-surface distances (~1 cm spacing on a 0.5 m box)
 _FOOT_JOINTS = (skeleton.LEFT_ANKLE, skeleton.RIGHT_ANKLE, skeleton.LEFT_FOOT, skeleton.RIGHT_FOOT)
@@ -254,12 +255,29 @@ class TextClassifier:
         self.prototypes = self._normalised(texts)
 
     def _normalised(self, texts) -> np.ndarray:
-        emb = self.encoder.encode(list(texts)).detach().cpu().numpy().astype(np.float64)
+        texts = list(texts)
+        chunks = [self.encoder.encode(texts[i:i + _ENCODE_CHUNK]).detach().cpu().numpy()
+                  for i in range(0, len(texts), _ENCODE_CHUNK)]
+        emb = np.concatenate(chunks).astype(np.float64) if chunks else np.zeros((0, 1))
         return emb / np.maximum(np.linalg.norm(emb, axis=-1, keepdims=True), 1e-12)
 
-    def classify(self, texts: Sequence[str]) -> list[str]:
-        sim = self._normalised(list(texts)) @ self.prototypes.T
+    def classify(self, texts: Sequence[str], *, nouns: Sequence[str] = ()) -> list[str]:
+        """The type of each text. ``nouns``: the object's names, replaced by "object" first.
+
+        MiniLM weighs nouns heavily ("Drag the trash can along..." is 0.61 from "Drag the box
+        along..."), so a known object noun is neutralised before the lookup; the action words decide.
+        """
+        texts = [_neutral_noun(t, nouns) for t in texts]
+        sim = self._normalised(texts) @ self.prototypes.T
         return [str(self.owners[i]) for i in sim.argmax(axis=1)]
+
+
+def _neutral_noun(text: str, nouns: Sequence[str]) -> str:
+    import re
+
+    for noun in sorted(set(nouns), key=len, reverse=True):
+        text = re.sub(rf"\b{re.escape(noun)}\b", "object", text, flags=re.IGNORECASE)
+    return text
 
 
 @dataclass(frozen=True)

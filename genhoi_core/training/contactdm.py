@@ -35,6 +35,8 @@ __all__ = ["CONTACTDM_VARIANTS", "ContactDMLoss", "apply_variant", "train_contac
 CONTACTDM_VARIANTS = {
     "full": {},
     "wo_ca": {"contact_aware": False, "keyframe_poses": False},
+    # the paper's "w/o CA": no contact-aware encoder or cross-attention, but the same stage-1 keyframe poses
+    "wo_ca_keyframes": {"contact_aware": False},
     "uniform": {"point_sampling": "uniform"},
     "additive": {"fusion": "additive"},
     "k1": {"num_keyframes": 1},

@@ -16,7 +16,8 @@ from genhoi_core.data.types.base import InteractionType
 from genhoi_core.errors import GenHOIError
 
 _MODULES = ("lift_put_down", "lift_carry", "push", "pull", "pick_place", "rotate",  # the first six
-            "lift_overhead", "tip_over", "carry_one_hand", "drag_one_hand")
+            "lift_overhead", "tip_over", "carry_one_hand", "drag_one_hand", "kick",
+            "place_at_height")
 _REGISTRY: dict[str, InteractionType] = {}
 
 

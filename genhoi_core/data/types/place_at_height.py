@@ -1,0 +1,88 @@
+"""place_at_height: two hands lift the object, carry it a few steps and put it on a raised support.
+
+The support (a box, like a low table or shelf) is part of the sequence: its centre and
+half extents are in ``metadata["support"]`` (world frame, m), and the physical checks
+let the object rest on its top. The MuJoCo scene (genhoi_core.simulation) does not
+model it yet, so the plausibility check would see the object float: the type is kept
+out of training and random draws (``in_training=False``) until it does.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from genhoi_core.data.interactions import (_frames, _grasp_z, arc_path, PlanError, REACH_FRAMES, Script,
+                                           ScriptBuilder, TALL_OBJECT)
+from genhoi_core.data.types.base import InteractionType, liftable
+from genhoi_core.metrics import compliance as C
+
+_SUPPORT_HEIGHT = (0.3, 0.55)  # m; top of the support surface
+_SUPPORT_MARGIN = (0.02, 0.08)  # m; the support's top reaches this far past the object's footprint
+_SUPPORT_CLEARANCE = 0.05  # m; the carried object's bottom passes this far above the support top
+_MIN_RAISED = 0.2  # m; the compliance rule: the object ends at rest at least this high
+
+
+def script(obj, limbs, rng, T) -> Script:
+    b = ScriptBuilder(obj, limbs, rng, T)
+    spec = obj.grasp
+    style = spec.two_hand
+    b.setup(gap_range=(0.18, 0.3) if style == "side" else (0.22, 0.34),
+            lateral_max=0.4 if style == "side" else 1.0, long_lateral=style == "top")
+    reach = int(rng.integers(*REACH_FRAMES))
+    t_arrive = b.walk_in(max_frames=_frames(T, 20), prob=0.3, max_dist=0.8)
+    c0 = t_arrive + reach + int(rng.integers(0, 4))
+    grasps = b.two_hand_grasp(c0, style, spec.two_hand_band)
+    b._max_grasp_z = _grasp_z(b, grasps, c0)
+    top_z = float(rng.uniform(*_SUPPORT_HEIGHT))
+    rest_z = float(b.pos0[2])  # centre height above the lowest point when resting
+    lift_n = int(rng.integers(16, 22))
+    t_up, t_top = c0 + 2, c0 + 2 + lift_n
+    lifted = b.lifted_pose(c0, height_range=(top_z + _SUPPORT_CLEARANCE + 0.05, top_z + 0.3),
+                           toward=(0.0, 0.05), clear_legs=True, min_lift=top_z + _SUPPORT_CLEARANCE)
+    b.move_object(t_up, t_top, lifted[0])
+    down_n = int(rng.integers(18, 24))
+    w0 = t_top + int(rng.integers(1, 4))
+    w1 = min(T - down_n - 10, w0 + int(rng.integers(24, 36)))
+    if w1 - w0 < 20:
+        raise PlanError("not enough frames to carry to the support")
+    length = float(rng.uniform(0.3, 0.6)) * (w1 - w0) / 30.0
+    xy, th = arc_path(b.root_xy[w0], b.yaw[w0], length, 0.0, w1 - w0)
+    b.root_xy[w0:w1 + 1], b.yaw[w0:w1 + 1] = xy, th
+    b.root_xy[w1:], b.yaw[w1:] = xy[-1], th[-1]
+    b.walk.append((w0, w1))
+    b.rigid_with_body(w0, w1)
+    t_d0, t_d1 = w1 + 2, w1 + 2 + down_n
+    end = b.obj_pos[t_d0].copy()
+    end[2] = top_z + rest_z
+    b.move_object(t_d0, t_d1, end)
+    c1 = t_d1 + 1
+    # the support: an axis-aligned box under the placed object's footprint, a margin wider
+    # (support_penetration in the generator rejects an attempt whose legs or object run into it)
+    verts = obj.vertices @ b.obj_rot[t_d1].T + end
+    margin = float(rng.uniform(*_SUPPORT_MARGIN))
+    lo, hi = verts[:, :2].min(axis=0) - margin, verts[:, :2].max(axis=0) + margin
+    support = {"center": np.array([*(lo + hi) / 2, top_z / 2]), "half_extents": np.array([*(hi - lo) / 2, top_z / 2])}
+    b.params.update(style=style, height=top_z)
+    s = b.script("place_at_height", grasps, [(c0, c1), (c0, c1)], reach)
+    s.support = support
+    return s
+
+
+def texts(o, o2, params) -> list[str]:
+    # support nouns that no library object uses ("table" would pull "push the table" here)
+    return [f"Pick up the {o} and put it on the shelf in front of you.",
+            f"Lift the {o2} and place it up on the ledge.",
+            f"Carry the {o} a few steps and set it down on the raised platform.",
+            f"Put the {o} up onto the counter."]
+
+
+def supports(obj) -> bool:
+    return liftable("lift_carry")(obj) and float(obj.extent[2]) <= TALL_OBJECT
+
+
+TYPE = InteractionType(
+    name="place_at_height", summary="two hands lift the object and put it on a raised support surface.",
+    script=script, texts=texts, supports=supports, compliance=C.all_of(C.ends_raised(_MIN_RAISED)),
+    phrases=("Put the {o} on the shelf.", "Place the {o} up on the ledge.", "Set the {o} on top of the counter.",
+             "Lift the {o} up onto the platform."),
+    in_training=False)
