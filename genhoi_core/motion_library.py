@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import os
 import zipfile
+import zlib
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -90,7 +91,7 @@ class MotionLibrary:
                               encoder=str(data["encoder"]), fps=float(data["fps"]))
         except FileFormatError:
             raise
-        except (OSError, KeyError, ValueError, TypeError, EOFError, zipfile.BadZipFile) as err:
+        except (OSError, KeyError, ValueError, TypeError, EOFError, zipfile.BadZipFile, zlib.error) as err:
             raise FileFormatError(f"cannot read motion library {path} (truncated or corrupt?): "
                                   f"{type(err).__name__}: {err}") from None
         library._check_consistent(path)

@@ -11,6 +11,7 @@ from __future__ import annotations
 import json
 import os
 import zipfile
+import zlib
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
@@ -239,7 +240,7 @@ def _npy_shape(archive: zipfile.ZipFile, info: zipfile.ZipInfo, path: Path) -> t
                 shape, _, dtype = np.lib.format.read_array_header_1_0(member)
             else:
                 shape, _, dtype = np.lib.format.read_array_header_2_0(member)
-    except (ValueError, OSError, EOFError, zipfile.BadZipFile) as err:
+    except (ValueError, OSError, EOFError, zipfile.BadZipFile, zlib.error) as err:
         raise FileFormatError(f"{path}: member {info.filename} is not a .npy array: {err}") from None
     if dtype.hasobject:
         raise FileFormatError(f"{path}: member {info.filename} holds Python objects; refused (no pickle)")
@@ -286,7 +287,7 @@ def _read_limited_npz(path: Path) -> tuple[dict, dict]:
                     raise SequenceError(f"{path}: {name} has {shape[0]} frames, over the limit of {MAX_FRAMES}")
             with np.load(path, allow_pickle=False) as data:
                 contents = {key: data[key] for key in data.files if key != "header"}
-    except (zipfile.BadZipFile, zipfile.LargeZipFile, ValueError, OSError, EOFError, KeyError) as err:
+    except (zipfile.BadZipFile, zipfile.LargeZipFile, zlib.error, ValueError, OSError, EOFError, KeyError) as err:
         if isinstance(err, (FileFormatError, SequenceError)):
             raise
         raise FileFormatError(f"{path} is not a readable .npz file (truncated or corrupt?): {err}") from None

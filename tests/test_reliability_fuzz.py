@@ -15,7 +15,7 @@ import zipfile
 from pathlib import Path
 
 import numpy as np
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
 from genhoi_core.errors import GenHOIError
@@ -62,6 +62,7 @@ def _mutate(data: bytes, ops) -> bytes:
 
 @_SETTINGS
 @given(mutations)
+@example([("flip", 0.25, b"\x00")])  # found by this test: a corrupt deflate stream raised zlib.error
 def test_mutated_sequence_files_load_or_raise_genhoi_errors(tmp_path_factory, ops):
     path = tmp_path_factory.mktemp("npz") / "s.npz"
     path.write_bytes(_mutate(_NPZ, ops))
