@@ -24,7 +24,7 @@ demo: bootstrap
 	@if [ ! -f "$(DEMO_OBJECT)" ]; then \
 		echo "make demo: object mesh $(DEMO_OBJECT) not found (set DEMO_OBJECT=path/to/mesh.obj)" >&2; exit 1; \
 	fi; \
-	$(VENV)/bin/genhoi generate "$(DEMO_TEXT)" --object "$(DEMO_OBJECT)" --out "$(DEMO_OUT)" --seed 0
+	$(VENV)/bin/genhoi generate "$(DEMO_TEXT)" --object "$(DEMO_OBJECT)" --out "$(DEMO_OUT)" --overwrite --seed 0
 
 # The paper's Tables 1-5 on the synthetic test splits (docs/evaluation.md).
 EVAL_OUT ?= out/eval
