@@ -79,7 +79,8 @@ def test_tables_one_to_five_end_to_end(tmp_path):
     assert "FS (cm, CHOIS floor)" in text and "FS (cm, z = 0)" in text and "O_obj (sym.)" in text
     assert text.count("Text compliance per interaction type") == 3 and "ground truth (the rule" in text
     assert json.loads(json_path.read_text())["plan"]["num_sequences"] == 2
-    assert tables_markdown(report, command="x").count("| GenHOI (full) |") == 3
+    # one GenHOI row per split in each of: Tables 1-3, physical plausibility, text compliance per type
+    assert tables_markdown(report, command="x").count("| GenHOI (full) |") == 9
 
 
 @pytest.mark.parametrize("argv,message", [
