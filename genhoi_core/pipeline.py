@@ -261,8 +261,8 @@ class GenHOIPipeline:
                 k = len(keyframe_local)
                 poses = [np.asarray(given_poses, np.float64)[w * k:(w + 1) * k]] * count
             else:
-                poses = [stage1.keyframe_object_poses(self.anchornet, window, keyframe_local, geometry, text_emb,
-                                                      surface) for window, surface in zip(batch, surfaces)]
+                poses = stage1.keyframe_object_poses_batch(self.anchornet, batch, keyframe_local, geometry, text_emb,
+                                                           surfaces)
             timings["keyframes"] += time.perf_counter() - t0
             t0 = time.perf_counter()
             known = None
