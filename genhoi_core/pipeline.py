@@ -124,6 +124,7 @@ class GenHOIPipeline:
         self.motion_library = motion_library
         self.schedule = NoiseSchedule.cosine(contactdm.config.num_timesteps).to(self.device)
         self.geometry = ObjectGeometryCache(seed=0)
+        self._classifier = None  # text -> interaction type, built on first use (metrics.compliance)
 
     @classmethod
     def from_pretrained(cls, weights_dir: str | os.PathLike | None = None, *, device: str = "cpu",
@@ -219,7 +220,7 @@ class GenHOIPipeline:
         t0 = time.perf_counter()
         self._report(callback, "verifying", 0, count)
         if verify_physics:
-            results = verify.verify_candidates(finished, mesh=mesh)
+            results = verify.verify_candidates(finished, mesh=mesh, compliance=self._text_rule(text))
         else:
             results = [verify.CandidateResult(index=i, sequence=s, report=None, score=math.inf)
                        for i, s in enumerate(finished)]
@@ -282,6 +283,16 @@ class GenHOIPipeline:
             previous = results
         raw = [_concatenate(p, num_frames) for p in pieces]
         return raw, all_keyframes, [np.concatenate(p) for p in poses_of]
+
+    def _text_rule(self, text: str):
+        """``sequence -> ComplianceResult`` for the interaction type the text asks for (nearest paraphrase
+        set through the text encoder)."""
+        from genhoi_core.metrics import compliance
+
+        if self._classifier is None:
+            self._classifier = compliance.TextClassifier(self.text_encoder)
+        kind = self._classifier.classify([text])[0]
+        return lambda sequence: compliance.text_compliance(sequence, interaction=kind)
 
     def keyframe_object_poses(self, window: HOISequence, keyframes, geometry, text_emb, surface) -> np.ndarray:
         """(K, 4, 4) world object poses at ``keyframes`` of ``window`` (stage 1, AnchorNet)."""

@@ -141,3 +141,18 @@ def test_best_of_n_picks_the_plausible_candidate(ground_truth, spoiled):
     # With no plausible candidate, the lowest score wins and the result says it is implausible.
     only_bad = verify.verify_candidates([spoiled, spoiled])
     assert not verify.choose(only_bad).report.plausible
+
+
+def test_best_of_n_prefers_the_candidate_that_does_what_the_text_asks(ground_truth):
+    from genhoi_core.metrics.compliance import ComplianceResult
+
+    verdicts = iter([False, True])  # both candidates plausible; only the second one lifts
+
+    def rule(sequence):
+        passed = next(verdicts)
+        return ComplianceResult(interaction="lift_put_down", passed=passed, reason="lifted" if passed else "no lift")
+
+    candidates = verify.verify_candidates([ground_truth, ground_truth], compliance=rule)
+    assert verify.choose(candidates).index == 1
+    assert candidates[0].to_dict()["text_compliance"] == {"interaction": "lift_put_down", "passed": False,
+                                                          "reason": "no lift"}

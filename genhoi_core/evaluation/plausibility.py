@@ -65,6 +65,7 @@ def run(pipeline, items: list[PlausibilityItem], *, candidates: int = 4, sampler
         rows.append({"set": item.set_name, "object": item.object_name, "kind": item.kind, "text": item.text,
                      "seed": item.seed, "plausible": bool(report.plausible), "reasons": list(report.reasons),
                      "candidates_plausible": sum(bool(c.report.plausible) for c in result.candidates),
+                     "follows_text": next(c.follows_text for c in result.candidates if c.chosen),
                      "max_penetration_cm": report.max_penetration_cm,
                      "object_floor_penetration_cm": report.object_floor_penetration_max_cm,
                      "longest_floating_run": report.longest_floating_run,
@@ -86,6 +87,7 @@ def summarise(rows: list[dict]) -> dict:
         out[name] = {
             "count": len(mine), "plausible": float(np.mean([r["plausible"] for r in mine])),
             "candidates_plausible_mean": float(np.mean([r["candidates_plausible"] for r in mine])),
+            "follows_text": float(np.mean([r["follows_text"] for r in mine])),
             "max_penetration_cm": float(np.max([r["max_penetration_cm"] for r in mine])),
             "object_below_floor_cm_max": float(np.max([r["object_floor_penetration_cm"] for r in mine])),
             "keyframe_seams": float(np.sum([r["keyframe_seams"] for r in mine])),
@@ -102,12 +104,13 @@ def markdown(report: dict, *, command: str) -> str:
     lines = [f"Command: `{command}`", "",
              f"Default `genhoi generate` (motion from the prior, DDIM-50 + guidance, finishing, best of "
              f"{report['candidates']}); wall time {report['wall_s'] / 60:.1f} min.", "",
-             "| set | results | MuJoCo plausible | plausible candidates (of N, mean) | max penetration (cm) | "
-             "object below floor, max (cm) | seams (frames, total) | bone-length range, max (cm) | "
-             "untouched motion (frames, total) |",
-             "|---|---|---|---|---|---|---|---|---|"]
+             "| set | results | MuJoCo plausible | follows the text | plausible candidates (of N, mean) | "
+             "max penetration (cm) | object below floor, max (cm) | seams (frames, total) | "
+             "bone-length range, max (cm) | untouched motion (frames, total) |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
     for name, s in report["sets"].items():
-        lines.append(f"| {name} | {s['count']} | {s['plausible']:.0%} | {s['candidates_plausible_mean']:.2f} | "
+        lines.append(f"| {name} | {s['count']} | {s['plausible']:.0%} | {s['follows_text']:.0%} | "
+                     f"{s['candidates_plausible_mean']:.2f} | "
                      f"{s['max_penetration_cm']:.2f} | {s['object_below_floor_cm_max']:.2f} | "
                      f"{s['keyframe_seams']:.0f} | {s['bone_length_range_cm_max']:.3f} | "
                      f"{s['untouched_motion_frames']:.0f} |")

@@ -1,10 +1,14 @@
 """Stage 3b: physics-verified best-of-N.
 
 Every finished candidate is replayed in MuJoCo
-(:func:`~genhoi_core.simulation.check_plausibility`); the result is the first
-plausible candidate with the best score, else the best-scoring implausible one,
-and the verdicts and reasons of all candidates travel with it, so a caller
-always learns why nothing passed.
+(:func:`~genhoi_core.simulation.check_plausibility`) and, when a text rule is
+given, checked for doing what the text asks
+(:func:`~genhoi_core.metrics.compliance.text_compliance`). The result is a
+plausible candidate first, among those one that follows the text, then the best
+score; the verdicts and reasons of all candidates travel with it, so a caller
+always learns why nothing passed. Physics comes before the text: a robot cannot
+use a demonstration that breaks physics, whatever it shows; and without the text
+rule a motionless candidate (nothing touched, nothing to fail) would win.
 
 The score orders candidates by how far they are from plausible: the number of
 failed checks first, then a weighted sum of the physical errors (cm, frames).
@@ -34,12 +38,21 @@ class CandidateResult:
     report: object | None  # PlausibilityReport, None when not verified
     score: float  # lower is better; inf when not verified
     chosen: bool = False
+    compliance: object | None = None  # ComplianceResult of the text's interaction type, None when not checked
 
     def to_dict(self) -> dict:
         report = self.report
-        return {"index": self.index, "chosen": self.chosen, "score": None if math.isinf(self.score) else self.score,
-                "verdict": report.verdict if report else "unchecked",
-                "reasons": list(report.reasons) if report else []}
+        out = {"index": self.index, "chosen": self.chosen, "score": None if math.isinf(self.score) else self.score,
+               "verdict": report.verdict if report else "unchecked",
+               "reasons": list(report.reasons) if report else []}
+        if self.compliance is not None:
+            out["text_compliance"] = {"interaction": self.compliance.interaction, "passed": bool(self.compliance.passed),
+                                      "reason": self.compliance.reason}
+        return out
+
+    @property
+    def follows_text(self) -> bool:
+        return self.compliance is None or bool(self.compliance.passed)
 
 
 def score(report) -> float:
@@ -55,24 +68,28 @@ def score(report) -> float:
 
 
 def choose(candidates: list[CandidateResult]) -> CandidateResult:
-    """Mark and return the best candidate: plausible first, then the lowest score, then the lowest index."""
-    best = min(candidates, key=lambda c: (not (c.report is not None and c.report.plausible), c.score, c.index))
+    """Mark and return the best candidate: plausible first, then following the text, then the lowest
+    score, then the lowest index."""
+    best = min(candidates, key=lambda c: (not (c.report is not None and c.report.plausible), not c.follows_text,
+                                          c.score, c.index))
     for candidate in candidates:
         candidate.chosen = candidate is best
     return best
 
 
-def verify_candidates(sequences: list[HOISequence], *, mesh=None, thresholds=None, check=None
+def verify_candidates(sequences: list[HOISequence], *, mesh=None, thresholds=None, check=None, compliance=None
                       ) -> list[CandidateResult]:
     """Check every sequence in MuJoCo and return them as scored candidates (none chosen yet).
 
     ``check`` replaces :func:`~genhoi_core.simulation.check_plausibility`
-    (same signature), e.g. a check with other settings.
+    (same signature), e.g. a check with other settings; ``compliance(sequence)``
+    returns the text rule's ComplianceResult (None: not checked).
     """
     if check is None:
         from genhoi_core.simulation import check_plausibility as check
     results = []
     for index, sequence in enumerate(sequences):
         report = check(sequence, thresholds=thresholds, mesh=mesh)
-        results.append(CandidateResult(index=index, sequence=sequence, report=report, score=score(report)))
+        results.append(CandidateResult(index=index, sequence=sequence, report=report, score=score(report),
+                                       compliance=compliance(sequence) if compliance is not None else None))
     return results
