@@ -128,14 +128,17 @@ def generate_sequence(seed: int, *, interaction: str | None = None, obj=None, sp
     if isinstance(obj, str):
         obj = O.get_object(obj)
     last_err = None
+    fallbacks: tuple = ()
     if inter is None:  # drawn once, so retries do not bias the mix toward easy interactions
         choices = tuple(i for i in obj.interactions if i in TRAINING_INTERACTIONS) if fixed else \
             TRAINING_INTERACTIONS
         inter = choices[int(rng.integers(len(choices)))]
+        # only if no attempt realises the drawn type (rare: a dataset build must not stop), the others in order
+        fallbacks = tuple(i for i in choices if i != inter)
     if fixed and inter not in obj.interactions:
         raise GenerationError(f"{obj.name} does not support {inter!r}; it supports {obj.interactions}")
-    for k in range(MAX_OBJECTS if not fixed else 1):
-        inter_k = inter
+    for k, inter_k in [(k, inter) for k in range(MAX_OBJECTS if not fixed else 1)] + \
+            [(MAX_OBJECTS + j, i) for j, i in enumerate(fallbacks)]:
         obj_k = obj if fixed else O.sample_object(split, rng, interaction=inter_k)
         for attempt in range(ATTEMPTS_PER_OBJECT if not fixed else 3 * ATTEMPTS_PER_OBJECT):
             sub = np.random.default_rng([seed, k, attempt])
