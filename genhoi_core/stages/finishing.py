@@ -29,6 +29,7 @@ Lengths in metres, times in frames.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -53,6 +54,7 @@ _STABILITY_MARGIN = 0.01  # m; the centre of mass must project this far inside t
 _CLEARANCE = 0.01  # m; a body part found inside the object is moved this far past its surface
 _CLEARANCE_ITERATIONS = 4  # body shifts + arm re-solves (each shift also moves the arms)
 _AXIS_SAMPLES = 7  # points along each capsule axis probed against the object's SDF
+_MAX_REFINISH = 3  # finishing passes: each drops the contact phases whose grasps the arms cannot reach
 
 
 class FinishingError(GenHOIError):
@@ -72,6 +74,7 @@ class FinishingConfig:
     # Grasp heights tried, as fractions of the object's height; the one whose arms stay out of the object wins.
     grasp_height_fractions: tuple[float, ...] = (0.7, 0.5, 0.85)
     path_smoothing_frames: float = 2.0  # Gaussian sigma (frames) of the object's path
+    max_reach_error: float = 0.03  # m; a hand this far from its grasp target has not reached it
 
     def __post_init__(self):
         for name in ("min_phase_frames", "max_gap_frames", "reach_frames"):
@@ -362,11 +365,32 @@ def _rz(angle: np.ndarray) -> np.ndarray:
 
 
 def finish(seq: HOISequence, mesh=None, *, config: FinishingConfig | None = None) -> HOISequence:
-    """The finished, contact-consistent version of ``seq`` (see the module docstring)."""
+    """The finished, contact-consistent version of ``seq`` (see the module docstring).
+
+    A grasp the arms cannot reach (hand joints more than ``config.max_reach_error`` from their
+    grasp targets in more than a fifth of the phase) is not faked: that contact phase is dropped,
+    the object stays at rest, and the sequence is finished again without it. Such a result then
+    fails its text rule, which best-of-N reports.
+    """
     config = config or FinishingConfig()
     mesh = mesh if mesh is not None else seq.object_mesh
     if mesh is None:
         raise FinishingError("finishing needs the object mesh (sequence.object_mesh is None)")
+    dropped = []
+    for _ in range(_MAX_REFINISH):
+        finished, unreachable = _finish_once(seq, mesh, config)
+        if not unreachable:
+            break
+        contacts = np.asarray(seq.contacts, np.float64).copy()
+        for phase in unreachable:
+            contacts[phase.start:phase.stop, :2] = 0.0
+            dropped.append(phase.to_dict())
+        seq = dataclasses.replace(seq, contacts=contacts)
+    finished.metadata["finishing"]["unreachable_phases_dropped"] = dropped
+    return finished
+
+
+def _finish_once(seq: HOISequence, mesh, config: FinishingConfig):
     T = seq.num_frames
     offsets = np.asarray(seq.rest_offsets, np.float64)
     limbs = M.Limbs.from_offsets(offsets)
@@ -499,6 +523,9 @@ def finish(seq: HOISequence, mesh=None, *, config: FinishingConfig | None = None
     else:
         joints, global_rot = _pose(root, own_rot, offsets)
         local_rot, joints, _ = solve_arms(limbs, joints, global_rot, root, hand_target, hand_rot, weight)
+    error = np.linalg.norm(joints[:, list(_HANDS)] - hand_target, axis=-1)
+    unreachable = [p for p in phases
+                   if (error[p.start:p.stop][:, list(p.hands)] > config.max_reach_error).any(axis=1).mean() > 0.2]
     contacts = np.asarray(seq.contacts, np.float64).copy()
     contacts[:, :2] = labels
     metadata = dict(seq.metadata)
@@ -506,4 +533,5 @@ def finish(seq: HOISequence, mesh=None, *, config: FinishingConfig | None = None
     return HOISequence.from_local_rotations(
         root_pos=root, local_rot=local_rot, object_pos=obj_pos, object_rot=obj_rot, contacts=contacts,
         rest_offsets=offsets, fps=seq.fps, text=seq.text, object_mesh=seq.object_mesh,
-        object_mesh_uri=seq.object_mesh_uri, object_mesh_sha256=seq.object_mesh_sha256, metadata=metadata)
+        object_mesh_uri=seq.object_mesh_uri, object_mesh_sha256=seq.object_mesh_sha256,
+        metadata=metadata), unreachable
