@@ -65,3 +65,12 @@ def test_motion_library_retrieves_by_text(pipeline):
     result = pipeline.generate("drag the chair backwards", DEFAULT_WEIGHTS_DIR.parent / "assets" / "objects" / "box.obj",
                                motion_source="retrieval", seed=0, sampler=SamplerOptions(steps=5))
     assert result.motion_source == "retrieval" and result.sequence.num_frames == 120
+
+
+def test_make_demo_result_is_plausible_and_does_what_the_text_says(pipeline):
+    # make demo: default generate (best of 4, DDIM-50 + guidance, finishing) on the shipped box, seed 0.
+    result = pipeline.generate("lift the box and put it down",
+                               DEFAULT_WEIGHTS_DIR.parent / "assets" / "objects" / "box.obj", seed=0)
+    assert result.report.plausible, result.report.reasons
+    chosen = next(c for c in result.candidates if c.chosen)
+    assert chosen.compliance.interaction == "lift_put_down" and chosen.compliance.passed, chosen.compliance.reason
