@@ -108,24 +108,21 @@ def _load_motion(path: str):
         return load_amass(path)
 
 
-def _candidates(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be an integer, got {text!r}") from None
-    if not 1 <= value <= _MAX_CANDIDATES:
-        raise argparse.ArgumentTypeError(f"must be in [1, {_MAX_CANDIDATES}], got {text}")
-    return value
+def _int_in(low: int, high: int, shown: str | None = None):
+    """An argparse type: an integer in [low, high] (``shown`` names the upper bound in the error)."""
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"must be an integer, got {text!r}") from None
+        if not low <= value <= high:
+            raise argparse.ArgumentTypeError(f"must be in [{low}, {shown or high}], got {text}")
+        return value
+    return parse
 
 
-def _seed(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be an integer, got {text!r}") from None
-    if not 0 <= value <= _MAX_SEED:
-        raise argparse.ArgumentTypeError(f"must be in [0, 2^63 - 1], got {text}")
-    return value
+_candidates = _int_in(1, _MAX_CANDIDATES)
+_seed = _int_in(0, _MAX_SEED, "2^63 - 1")
 
 
 def _holds_only_outputs(folder: Path) -> bool:
