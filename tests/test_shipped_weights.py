@@ -38,8 +38,11 @@ def test_default_pipeline_generates_a_valid_sequence(pipeline):
 
 def test_anchornet_beats_the_mean_hand_baseline_on_unseen_objects(pipeline):
     errors_net, errors_hand = [], []
-    for seed in range(6):
-        gt = generate_sequence(seed, split="unseen")
+    # The shipped AnchorNet was trained on the first six interaction types only (issue 14's new
+    # types -- kick, overhead, one-hand carries... -- are not learned yet), so it is judged on those.
+    trained_on = ("lift_put_down", "lift_carry", "push", "pull", "pick_place", "rotate")
+    for seed, interaction in enumerate(trained_on):
+        gt = generate_sequence(seed, split="unseen", interaction=interaction)
         keyframes = np.array([20, 40, 60, 80, 100])
         mesh, _ = gt.object_mesh.canonicalised()
         geometry = pipeline.geometry.get(mesh)
