@@ -160,8 +160,8 @@ def index_points(points: Tensor, idx: Tensor) -> Tensor:
     """Batched gather: ``points [B, N, C]``, ``idx LongTensor [B, ...] -> [B, ..., C]``.
 
     ``out[b, i, j, ...] = points[b, idx[b, i, j, ...]]``. Differentiable w.r.t.
-    ``points``. Out-of-range indices raise (a RuntimeError on CPU; a device-side
-    assert on CUDA), they are not range-checked here to avoid a device sync.
+    ``points``. Out-of-range indices raise (a RuntimeError on CPU; a CUDA
+    device-side assertion), they are not range-checked here to avoid a device sync.
     """
     _check_cloud("points", points, channels=None)
     if not isinstance(idx, Tensor) or idx.dim() < 1:
