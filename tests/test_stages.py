@@ -156,3 +156,23 @@ def test_best_of_n_prefers_the_candidate_that_does_what_the_text_asks(ground_tru
     assert verify.choose(candidates).index == 1
     assert candidates[0].to_dict()["text_compliance"] == {"interaction": "lift_put_down", "passed": False,
                                                           "reason": "no lift"}
+
+
+@pytest.mark.parametrize("interaction, seed", [("rotate", 5), ("push", 2)])
+def test_finishing_keeps_the_object_path_and_the_texts_intent(interaction, seed):
+    """Where the hands are on the object, the finished object follows the given path (ContactDM's),
+    so a turn still turns and a push still travels; the grasp goes where the hands already were."""
+    from genhoi_core.metrics.compliance import text_compliance
+
+    truth = generate_sequence(seed, interaction=interaction, split="seen")
+    out = finish(truth)
+    phases = out.metadata["finishing"]["phases"]
+    assert phases and all(p["mode"] == "object" for p in phases)
+    held = np.concatenate([np.arange(p["start"], p["stop"]) for p in phases])
+    error = np.linalg.norm(out.object_pos[held] - truth.object_pos[held], axis=-1)
+    assert error.mean() < 0.03 and error.max() < 0.08  # metres
+    assert text_compliance(truth, interaction=interaction).passed
+    assert text_compliance(out, interaction=interaction).passed
+    hands = [skeleton.LEFT_HAND, skeleton.RIGHT_HAND]
+    moved = np.linalg.norm(out.joints[held][:, hands] - truth.joints[held][:, hands], axis=-1)
+    assert np.median(moved) < 0.05  # the arms are re-solved a few cm at most

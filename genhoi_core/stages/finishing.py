@@ -54,7 +54,10 @@ _STABILITY_MARGIN = 0.01  # m; the centre of mass must project this far inside t
 _CLEARANCE = 0.01  # m; a body part found inside the object is moved this far past its surface
 _CLEARANCE_ITERATIONS = 4  # body shifts + arm re-solves (each shift also moves the arms)
 _AXIS_SAMPLES = 7  # points along each capsule axis probed against the object's SDF
-_MAX_REFINISH = 3  # finishing passes: each drops the contact phases whose grasps the arms cannot reach
+_MAX_REFINISH = 4  # finishing passes: each moves unreachable phases to the hands' path, then drops them
+_PATH_MEDIAN_FRAMES = 5  # frames; window of the running median over ContactDM's object path
+_MIN_ELBOW_SWIVEL = 0.02  # m; an elbow this far off the shoulder-wrist line keeps its own bend direction
+_ARM_DEPTH_OK = 0.01  # m; a grasp whose arm capsules go no deeper than this into the object is kept as it is
 
 
 class FinishingError(GenHOIError):
@@ -94,11 +97,13 @@ class ContactPhase:
     stop: int
     hands: tuple[int, ...]
     lifts: bool = False
+    mode: str = "object"  # whose path the held object takes: "object" (ContactDM's) or "hands" (the hands' frame)
     grasp_local: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))  # (H, 3) object frame
     normal_local: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))  # (H, 3) outward normals
 
     def to_dict(self) -> dict:
-        return {"start": self.start, "stop": self.stop, "hands": list(self.hands), "lifts": self.lifts}
+        return {"start": self.start, "stop": self.stop, "hands": list(self.hands), "lifts": self.lifts,
+                "mode": self.mode}
 
 
 # ----------------------------------------------------------------------------- phases
@@ -216,6 +221,20 @@ def grasp_points(tmesh, directions_local: np.ndarray, origin: np.ndarray) -> tup
     return np.array(points), np.array(normals)
 
 
+def nearest_grasps(tmesh, sdf: GridSDF, hands_local: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Closest surface points and outward normals (object frame) to hand joints given in the object frame.
+
+    Grasping where ContactDM already put the hands moves the arms least (its hands are near the
+    surface wherever it labels a contact).
+    """
+    closest, _, faces = tmesh.nearest.on_surface(hands_local)
+    normals = np.asarray(tmesh.face_normals[faces], np.float64)
+    outside = sdf(hands_local) > 0.0
+    toward = np.einsum("hi,hi->h", normals, hands_local - closest)
+    normals = np.where((outside & (toward < 0.0))[:, None], -normals, normals)  # open meshes: face the hand
+    return np.asarray(closest, np.float64), normals
+
+
 # ----------------------------------------------------------------------------- body
 
 def _pose(root: np.ndarray, local_rot: np.ndarray, offsets: np.ndarray):
@@ -271,6 +290,13 @@ def _body_depth(sdf: GridSDF, joints, global_rot, offsets, obj_pos, obj_rot, han
     return depth.max(axis=1)
 
 
+def _running_median(values: np.ndarray, window: int = _PATH_MEDIAN_FRAMES) -> np.ndarray:
+    """Median over ``window`` frames (edges held) along the first axis."""
+    half = window // 2
+    padded = np.concatenate([np.repeat(values[:1], half, 0), values, np.repeat(values[-1:], half, 0)])
+    return np.median(np.lib.stride_tricks.sliding_window_view(padded, window, axis=0), axis=-1)
+
+
 def _smooth_max(values: np.ndarray, window: int) -> np.ndarray:
     """A smooth upper envelope: moving maximum then moving average over ``window`` frames."""
     return -M.erode_blur(-values, window)
@@ -295,7 +321,13 @@ def solve_arms(limbs: M.Limbs, joints: np.ndarray, global_rot: np.ndarray, root:
     wrist = own_wrist + (goal_wrist - own_wrist) * w[..., None]
     rot = rotations.slerp_matrix(own_rot, hand_rot, w)
     side = np.array([1.0, -1.0])
-    pole = M.normalize(-0.35 * fwd[:, None] + 0.6 * side[None, :, None] * left[:, None] + np.array([0, 0, -0.75]))
+    generic = M.normalize(-0.35 * fwd[:, None] + 0.6 * side[None, :, None] * left[:, None] + np.array([0, 0, -0.75]))
+    # The elbow keeps its own swivel (ContactDM's arm pose) where the arm is bent enough to have one.
+    along = M.normalize(wrist - shoulder)
+    own = joints[:, list(_ELBOWS)] - shoulder
+    own = own - np.sum(own * along, axis=-1, keepdims=True) * along
+    bent = np.linalg.norm(own, axis=-1, keepdims=True) > _MIN_ELBOW_SWIVEL
+    pole = np.where(bent, own, generic)
     elbow, wr, hinge, _ = M.two_bone_ik(shoulder, wrist, limbs.upper_arm, limbs.forearm, pole, M.ARM_REACH)
     o = limbs.offsets
     active = w > 0
@@ -367,22 +399,27 @@ def _rz(angle: np.ndarray) -> np.ndarray:
 def finish(seq: HOISequence, mesh=None, *, config: FinishingConfig | None = None) -> HOISequence:
     """The finished, contact-consistent version of ``seq`` (see the module docstring).
 
-    A grasp the arms cannot reach (hand joints more than ``config.max_reach_error`` from their
-    grasp targets in more than a fifth of the phase) is not faked: that contact phase is dropped,
-    the object stays at rest, and the sequence is finished again without it. Such a result then
-    fails its text rule, which best-of-N reports.
+    A held object first takes ContactDM's own path (its placement, lift and turn), with the grasp
+    where ContactDM put the hands. A phase whose grasp the arms cannot reach on that path (hand
+    joints more than ``config.max_reach_error`` from their targets in more than a fifth of the
+    phase) is finished again with the object following the hands' frame instead; one the arms
+    cannot reach either way is not faked: it is dropped and the object stays at rest. Such a
+    result then fails its text rule, which best-of-N reports.
     """
     config = config or FinishingConfig()
     mesh = mesh if mesh is not None else seq.object_mesh
     if mesh is None:
         raise FinishingError("finishing needs the object mesh (sequence.object_mesh is None)")
-    dropped = []
+    dropped, modes = [], {}
     for _ in range(_MAX_REFINISH):
-        finished, unreachable = _finish_once(seq, mesh, config)
+        finished, unreachable = _finish_once(seq, mesh, config, modes)
         if not unreachable:
             break
         contacts = np.asarray(seq.contacts, np.float64).copy()
         for phase in unreachable:
+            if phase.mode == "object":
+                modes[phase.start] = "hands"
+                continue
             contacts[phase.start:phase.stop, :2] = 0.0
             dropped.append(phase.to_dict())
         seq = dataclasses.replace(seq, contacts=contacts)
@@ -390,7 +427,7 @@ def finish(seq: HOISequence, mesh=None, *, config: FinishingConfig | None = None
     return finished
 
 
-def _finish_once(seq: HOISequence, mesh, config: FinishingConfig):
+def _finish_once(seq: HOISequence, mesh, config: FinishingConfig, modes: dict[int, str]):
     T = seq.num_frames
     offsets = np.asarray(seq.rest_offsets, np.float64)
     limbs = M.Limbs.from_offsets(offsets)
@@ -423,12 +460,20 @@ def _finish_once(seq: HOISequence, mesh, config: FinishingConfig):
     if not phases:
         obj_pos[:] = [net_pos[0, 0], net_pos[0, 1], upright_z]
         obj_yaw[:] = _yaw_of_object(net_rot[0], rest.tilt)
+    net_yaw = np.unwrap(_yaw_of(net_rot @ rest.tilt.T))  # ContactDM's heading of the object, rest tilt removed
+    # A running median first: a one-frame spike in ContactDM's path is not a motion to follow.
+    net_path, net_yaw = _running_median(net_pos), _running_median(net_yaw)
     cursor = 0
     starts = []  # where each phase finds the object (m)
     for i, phase in enumerate(phases):
         s, e = phase.start, phase.stop
+        phase.mode = modes.get(s, "object")
         origin = hands_now[:, list(phase.hands)].mean(axis=1)  # (T, 3) the holding hands' frame origin
-        if i == 0:  # the object waits where the first grasp will find it, on the floor, square to the body
+        if i > 0:
+            start_pos, yaw0 = obj_pos[cursor - 1].copy(), float(obj_yaw[cursor - 1])  # where the last phase left it
+        elif phase.mode == "object":  # the object waits where ContactDM has it when the grasp begins
+            start_pos, yaw0 = net_path[s].copy(), float(net_yaw[s])
+        else:  # ... or where the hands will find it, on the floor, square to the body
             quarter = np.pi / 2
             yaw0 = float(heading[s] + quarter * np.round((_yaw_of_object(net_rot[s], rest.tilt) - heading[s]) / quarter))
             if len(phase.hands) == 2:
@@ -438,18 +483,19 @@ def _finish_once(seq: HOISequence, mesh, config: FinishingConfig):
                 extent = np.abs(tmesh.vertices @ (_rz(yaw0) @ rest.tilt).T @ toward).max()
                 xy = origin[s, :2] + toward[:2] * (extent + config.palm_offset)
             start_pos = np.array([xy[0], xy[1], upright_z])
-        else:
-            start_pos, yaw0 = obj_pos[cursor - 1].copy(), float(obj_yaw[cursor - 1])  # where the last phase left it
         start_pos[2] = upright_z
         starts.append(start_pos)
         obj_pos[cursor:s] = start_pos
         obj_yaw[cursor:s] = yaw0
 
-        # Object motion: rigid with the hands' frame (origin + heading), from the grasp at s.
-        rel = _rz(-heading[s]) @ (start_pos - origin[s])
-        follow = origin[s:e] + np.einsum("tij,j->ti", _rz(heading[s:e]), rel)
-        yaw_t = yaw0 + (heading[s:e] - heading[s])
-        rise = net_pos[s:e, 2].max() - net_pos[s, 2]
+        if phase.mode == "object":  # ContactDM's motion of the object, from where this phase finds it
+            follow = start_pos + (net_path[s:e] - net_path[s])
+            yaw_t = yaw0 + (net_yaw[s:e] - net_yaw[s])
+        else:  # rigid with the hands' frame (origin + heading), from the grasp at s
+            rel = _rz(-heading[s]) @ (start_pos - origin[s])
+            follow = origin[s:e] + np.einsum("tij,j->ti", _rz(heading[s:e]), rel)
+            yaw_t = yaw0 + (heading[s:e] - heading[s])
+        rise = net_path[s:e, 2].max() - net_path[s, 2]
         phase.lifts = bool(rise >= config.lift_min_rise)
         if phase.lifts:
             z = follow[:, 2]
@@ -490,16 +536,22 @@ def _finish_once(seq: HOISequence, mesh, config: FinishingConfig):
             dirs_world = M.normalize(np.r_[origin[s, :2] - start_pos[:2], 0.0])[None]
         dirs_local = dirs_world @ obj_rot_s  # world -> object frame (R^T d)
         up_local = obj_rot_s.T @ np.array([0.0, 0.0, 1.0])
-        best = None
+        grasps = []
+        if phase.mode == "object":  # first where ContactDM put the hands
+            grasps.append(nearest_grasps(tmesh, sdf, (hands_now[s, hands] - obj_pos[s]) @ obj_rot_s))
         for fraction in config.grasp_height_fractions:
             height = (fraction - 0.5) * 2.0 * rest.half_height  # above the origin, world up
-            grasp_local, normal_local = grasp_points(tmesh, dirs_local, up_local * height)
+            grasps.append(grasp_points(tmesh, dirs_local, up_local * height))
+        best = None
+        for grasp_local, normal_local in grasps:  # the first that keeps the arms out, else the shallowest
             targets = _arm_targets(limbs, joints, s, e, T, hands, grasp_local, normal_local, obj_pos, obj_yaw,
                                    rest.tilt, config)
             depth = _arm_depth(sdf, limbs, joints, global_rot, root, local_rot, offsets, hand_target, hand_rot,
                                weight, targets, hands, obj_pos, obj_yaw, rest.tilt)
             if best is None or depth < best[0] - 1e-4:
                 best = (depth, grasp_local, normal_local, targets)
+            if depth <= _ARM_DEPTH_OK:
+                break
         _, phase.grasp_local, phase.normal_local, (idx, target, rot, w) = best
         for j, k in enumerate(hands):
             hand_target[idx, k] = target[:, j]
