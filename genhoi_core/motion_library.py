@@ -2,8 +2,12 @@
 
 A library is a compact .npz of human motions (root + local rotations + body
 proportions) with every paraphrase of their descriptions and its sentence
-embedding. ``retrieve`` returns the motion whose description is closest in
-cosine similarity to the query embedding.
+embedding, and (format 2) the interaction type of each motion and the size of
+the object it was made for. ``retrieve`` returns the motions whose description
+is closest in cosine similarity to the query embedding; given the type the text
+asks for and the user's object size, it keeps the motions of that type and ranks
+them by how well their object's size matches too: a motion that reaches for a
+40 cm box puts its hands where a 40 cm object has its sides.
 """
 
 from __future__ import annotations
@@ -22,7 +26,8 @@ from genhoi_core.errors import FileFormatError
 from genhoi_core.fileio import atomic_open
 from genhoi_core.sequence import HOISequence, check_fps
 
-LIBRARY_FORMAT_VERSION = 1
+LIBRARY_FORMAT_VERSION = 2  # 2 adds interactions and object_sizes; version 1 files still load
+SIZE_WEIGHT = 0.5  # retrieval score = cosine similarity - SIZE_WEIGHT * |log size ratio| (summed over 3 axes)
 MAX_LIBRARY_BYTES = 1024 * 2**20  # bytes, file and decompressed size of a library (the shipped one is 2.8 MB)
 
 
@@ -36,6 +41,8 @@ class MotionLibrary:
     embeddings: np.ndarray  # (M, D) L2-normalised sentence embeddings
     encoder: str = "minilm"
     fps: float = 30.0
+    interactions: np.ndarray | None = None  # (N,) interaction type of each motion (format 2)
+    object_sizes: np.ndarray | None = None  # (N, 3) m: its object's larger and smaller horizontal extent, height
 
     @classmethod
     def from_sequences(cls, sequences: list[HOISequence], encoder) -> "MotionLibrary":
@@ -45,11 +52,15 @@ class MotionLibrary:
                 texts.append(text)
                 owners.append(i)
         embeddings = encoder.encode(texts).numpy()
+        kinds = [seq.metadata.get("interaction") for seq in sequences]
+        sizes = [object_size(seq.object_mesh) if seq.object_mesh is not None else None for seq in sequences]
         return cls(root_pos=np.stack([s.root_pos for s in sequences]),
                    local_rot6d=np.stack([s.local_rot6d for s in sequences]),
                    rest_offsets=np.stack([s.rest_offsets for s in sequences]), texts=texts,
                    text_motion=np.array(owners), embeddings=embeddings.astype(np.float32), encoder=encoder.name,
-                   fps=float(sequences[0].fps))
+                   fps=float(sequences[0].fps),
+                   interactions=np.array(kinds) if all(kinds) else None,
+                   object_sizes=np.stack(sizes) if all(x is not None for x in sizes) else None)
 
     def save(self, path: str | os.PathLike) -> None:
         with atomic_open(path) as stream:
@@ -60,7 +71,13 @@ class MotionLibrary:
                             local_rot6d=self.local_rot6d.astype(np.float16), rest_offsets=self.rest_offsets,
                             texts=np.array(self.texts), text_motion=self.text_motion,
                             embeddings=self.embeddings.astype(np.float16), encoder=np.array(self.encoder),
-                            fps=self.fps)
+                            fps=self.fps, **self._format_2_arrays())
+
+    def _format_2_arrays(self) -> dict:
+        if self.interactions is None or self.object_sizes is None:
+            return {}
+        return {"interactions": np.array([str(k) for k in self.interactions]),
+                "object_sizes": np.asarray(self.object_sizes, np.float32)}
 
     @classmethod
     def load(cls, path: str | os.PathLike) -> "MotionLibrary":
@@ -81,14 +98,17 @@ class MotionLibrary:
                 raise FileFormatError(f"motion library {path} decompresses to {inflated} bytes, over the limit of "
                                       f"{MAX_LIBRARY_BYTES}")
             with np.load(path, allow_pickle=False) as data:
-                if int(data["version"]) != LIBRARY_FORMAT_VERSION:
+                if int(data["version"]) not in (1, LIBRARY_FORMAT_VERSION):
                     raise FileFormatError(f"{path}: motion library version {int(data['version'])}, "
-                                          f"expected {LIBRARY_FORMAT_VERSION}")
+                                          f"expected 1 or {LIBRARY_FORMAT_VERSION}")
+                typed = "interactions" in data.files and "object_sizes" in data.files
                 library = cls(root_pos=data["root_pos"].astype(np.float32),
                               local_rot6d=data["local_rot6d"].astype(np.float32),
                               rest_offsets=data["rest_offsets"], texts=[str(t) for t in data["texts"]],
                               text_motion=data["text_motion"], embeddings=data["embeddings"].astype(np.float32),
-                              encoder=str(data["encoder"]), fps=float(data["fps"]))
+                              encoder=str(data["encoder"]), fps=float(data["fps"]),
+                              interactions=np.array([str(k) for k in data["interactions"]]) if typed else None,
+                              object_sizes=data["object_sizes"].astype(np.float64) if typed else None)
         except FileFormatError:
             raise
         except (OSError, KeyError, ValueError, TypeError, EOFError, zipfile.BadZipFile, zlib.error) as err:
@@ -111,6 +131,10 @@ class MotionLibrary:
         if not (np.issubdtype(self.text_motion.dtype, np.integer) and 0 <= self.text_motion.min()
                 and self.text_motion.max() < n):
             raise FileFormatError(f"motion library {path}: text_motion must index its {n} motions")
+        if (self.interactions is None) != (self.object_sizes is None) or (
+                self.interactions is not None and (self.interactions.shape != (n,) or self.object_sizes.shape != (n, 3)
+                                                   or not (np.asarray(self.object_sizes) > 0).all())):
+            raise FileFormatError(f"motion library {path}: interactions / object_sizes must describe its {n} motions")
         for name in ("root_pos", "local_rot6d", "embeddings", "rest_offsets"):
             if not np.isfinite(getattr(self, name)).all():
                 raise FileFormatError(f"motion library {path}: {name} has NaN/inf values")
@@ -125,15 +149,51 @@ class MotionLibrary:
         best = int(np.argmax(scores))
         return int(self.text_motion[best]), self.texts[best], float(scores[best])
 
-    def retrieve(self, text_emb: torch.Tensor, *, num_frames: int) -> HOISequence:
-        """The best-matching motion, held at its last frame if ``num_frames`` is longer."""
-        index, text, score = self.nearest(text_emb)
+    def ranked(self, text_emb: torch.Tensor, *, interaction: str | None = None,
+               size: np.ndarray | None = None) -> list[tuple[int, str, float]]:
+        """Every eligible motion, best first, as (motion index, its best-matching text, score).
+
+        Eligible: the motions of ``interaction`` when the library knows types and has some of
+        it, else all. Score: the best cosine similarity of the motion's texts, less
+        ``SIZE_WEIGHT`` times the summed |log ratio| of its object's size to ``size`` (m, as
+        :func:`object_size`) when both are known.
+        """
+        sims = self.embeddings @ np.asarray(text_emb, np.float32)
+        best_text = np.full(len(self), -1)
+        for m, owner in enumerate(self.text_motion):
+            if best_text[owner] < 0 or sims[m] > sims[best_text[owner]]:
+                best_text[owner] = m
+        score = np.where(best_text >= 0, sims[np.maximum(best_text, 0)], -np.inf).astype(np.float64)
+        if size is not None and self.object_sizes is not None:
+            ratio = np.log(np.maximum(self.object_sizes, 1e-3) / np.maximum(np.asarray(size, np.float64), 1e-3))
+            score = score - SIZE_WEIGHT * np.abs(ratio).sum(axis=1)
+        eligible = np.ones(len(self), bool)
+        if interaction is not None and self.interactions is not None and (self.interactions == interaction).any():
+            eligible = self.interactions == interaction
+        order = [int(i) for i in np.argsort(-score, kind="stable") if eligible[i] and best_text[i] >= 0]
+        return [(i, self.texts[best_text[i]], float(score[i])) for i in order]
+
+    def retrieve(self, text_emb: torch.Tensor, *, num_frames: int, interaction: str | None = None,
+                 size: np.ndarray | None = None, count: int = 1) -> list[HOISequence]:
+        """The ``count`` best-ranked motions (:meth:`ranked`; repeated when fewer), each held at its
+        last frame if ``num_frames`` is longer."""
+        ranked = self.ranked(text_emb, interaction=interaction, size=size)
+        return [self._motion(*ranked[i % len(ranked)], num_frames=num_frames) for i in range(count)]
+
+    def _motion(self, index: int, text: str, score: float, *, num_frames: int) -> HOISequence:
         frames = np.minimum(np.arange(num_frames), self.root_pos.shape[1] - 1)
         local = rotations.rot6d_to_matrix(self.local_rot6d[index][frames].astype(np.float64))
         count = len(frames)
-        seq = HOISequence.from_local_rotations(
+        metadata = {"retrieved_text": text, "retrieval_score": score, "library_index": index}
+        if self.interactions is not None:
+            metadata["retrieved_interaction"] = str(self.interactions[index])
+        return HOISequence.from_local_rotations(
             root_pos=self.root_pos[index][frames], local_rot=local, object_pos=np.zeros((count, 3)),
             object_rot=np.tile(np.eye(3), (count, 1, 1)), contacts=np.zeros((count, 4)),
-            rest_offsets=self.rest_offsets[index], fps=self.fps,
-            metadata={"retrieved_text": text, "retrieval_score": score, "library_index": index})
-        return seq
+            rest_offsets=self.rest_offsets[index], fps=self.fps, metadata=metadata)
+
+
+def object_size(mesh) -> np.ndarray:
+    """(3,) m: an object's larger and smaller horizontal extent and its height (canonical, z up)."""
+    extent = np.asarray(mesh.extent, np.float64)
+    return np.array([max(extent[0], extent[1]), min(extent[0], extent[1]), extent[2]])

@@ -207,7 +207,7 @@ class GenHOIPipeline:
             if source not in MOTION_SOURCES[1:]:
                 raise OptionsError(f"motion_source must be one of {MOTION_SOURCES[1:]}, got {source!r}")
             motions = self._motions_from_source(source, text_emb, geometry, num_frames, generator, sampler,
-                                                callback, count)
+                                                callback, count, text=text, mesh=mesh)
         timings["motion"] = time.perf_counter() - t0
 
         raw, all_keyframes, all_poses = self._stages_1_2(text, mesh, geometry, text_emb, motions, num_frames,
@@ -234,6 +234,10 @@ class GenHOIPipeline:
             "windows": [int(s) for s in self._window_starts(num_frames)], "finishing": finishing and
             sequence.metadata.get("finishing", {}), "candidates": [c.to_dict() for c in results],
         })
+        retrieved = {k: v for k, v in motions[best.index].metadata.items() if k.startswith(("retrieved_", "retrieval_",
+                                                                                            "library_"))}
+        if retrieved:
+            sequence.metadata["retrieval"] = retrieved
         timings["total"] = time.perf_counter() - start
         sequence.metadata["timings_s"] = {k: round(v, 4) for k, v in timings.items()}
         return GenerationResult(sequence=sequence, keyframes=all_keyframes,
@@ -284,14 +288,19 @@ class GenHOIPipeline:
         raw = [_concatenate(p, num_frames) for p in pieces]
         return raw, all_keyframes, [np.concatenate(p) for p in poses_of]
 
-    def _text_rule(self, text: str):
-        """``sequence -> ComplianceResult`` for the interaction type the text asks for (nearest paraphrase
-        set through the text encoder)."""
+    def text_interaction(self, text: str) -> str:
+        """The interaction type ``text`` asks for (nearest paraphrase set through the text encoder)."""
         from genhoi_core.metrics import compliance
 
         if self._classifier is None:
             self._classifier = compliance.TextClassifier(self.text_encoder)
-        kind = self._classifier.classify([text])[0]
+        return self._classifier.classify([text])[0]
+
+    def _text_rule(self, text: str):
+        """``sequence -> ComplianceResult`` for the interaction type the text asks for."""
+        from genhoi_core.metrics import compliance
+
+        kind = self.text_interaction(text)
         return lambda sequence: compliance.text_compliance(sequence, interaction=kind)
 
     def keyframe_object_poses(self, window: HOISequence, keyframes, geometry, text_emb, surface) -> np.ndarray:
@@ -318,11 +327,19 @@ class GenHOIPipeline:
         return seq
 
     def _motions_from_source(self, source, text_emb, geometry, num_frames, generator, sampler, callback, count,
-                             start: rep.CanonicalFrame | None = None) -> list[HOISequence]:
+                             start: rep.CanonicalFrame | None = None, text: str | None = None,
+                             mesh: ObjectMesh | None = None) -> list[HOISequence]:
         if source == "retrieval":
+            from genhoi_core.motion_library import object_size
+
             if self.motion_library is None:
                 raise OptionsError("no motion library is installed; pass a motion or use the prior")
-            return [self.motion_library.retrieve(text_emb[0].cpu(), num_frames=num_frames)] * count
+            # The candidates are the best-ranked motions of the type the text asks for, made for an object
+            # of about this size (one motion per candidate, so best-of-N chooses among different motions).
+            return self.motion_library.retrieve(
+                text_emb[0].cpu(), num_frames=num_frames, count=count,
+                interaction=self.text_interaction(text) if text is not None else None,
+                size=object_size(mesh) if mesh is not None else None)
         if self.prior is None:
             raise OptionsError("no motion prior is installed; pass a motion or use retrieval")
         pieces, previous = [[] for _ in range(count)], None

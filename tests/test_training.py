@@ -328,3 +328,29 @@ def test_object_channels_are_weighted_in_the_contactdm_loss():
     assert weights.shape == (1, 1, rep.FEATURE_DIM)
     assert torch.all(weights[..., rep.OBJECT] == 10.0)
     assert torch.all(weights[..., rep.HUMAN] == 1.0) and torch.all(weights[..., rep.CONTACTS] == 1.0)
+
+
+def test_init_from_a_checkpoint_starts_from_its_weights_and_normaliser(data_dir, tmp_path):
+    from genhoi_core.training import load_model, train_anchornet, train_contactdm
+
+    base = tmp_path / "base"
+    train_contactdm(data_dir, base, config=tiny_cdm(), steps=2, batch_size=2, seed=0, **FAST)
+    tuned = tmp_path / "tuned"
+    train_contactdm(data_dir, tuned, config=tiny_cdm(), steps=0, batch_size=2, seed=5, init_from=base, **FAST)
+    a, _, a_extras = load_model(base, kind="contactdm")
+    b, _, b_extras = load_model(tuned, kind="contactdm")
+    for (name, x), (_, y) in zip(a.state_dict().items(), b.state_dict().items()):
+        assert torch.equal(x, y), name  # seed 5 would give other random weights
+    assert torch.equal(a_extras["normalizer"].mean, b_extras["normalizer"].mean)
+    assert json.loads((tuned / "config.json").read_text())["init_from"] == str(base)
+    with pytest.raises(GenHOIError, match="config differs"):
+        train_contactdm(data_dir, tmp_path / "bad", config=tiny_cdm(d_model=16), steps=0, batch_size=2,
+                        init_from=base, **FAST)
+
+    anchor = tmp_path / "anchor"
+    train_anchornet(data_dir, anchor, config=tiny_anchor(), steps=1, batch_size=2, **FAST)
+    train_anchornet(data_dir, tmp_path / "anchor2", config=tiny_anchor(), steps=0, batch_size=2, seed=3,
+                    init_from=anchor, **FAST)
+    x, _, _ = load_model(anchor, kind="anchornet")
+    y, _, _ = load_model(tmp_path / "anchor2", kind="anchornet")
+    assert all(torch.equal(p, q) for p, q in zip(x.state_dict().values(), y.state_dict().values()))

@@ -130,6 +130,9 @@ def add_parser(subparsers) -> None:
         p.add_argument("--resume", action="store_true",
                        help="continue the checkpoint in --out from its saved step (optimizer, EMA and data "
                             "order included); without it an existing checkpoint is never overwritten")
+        p.add_argument("--init", default=None, metavar="DIR",
+                       help="fine-tune from this checkpoint (same kind and config; e.g. the shipped "
+                            "genhoi_core/weights/contactdm_small); ignored with --resume (default: random init)")
         p.add_argument("--max-minutes", type=_non_negative_float, default=None, metavar="M",
                        help="wall-clock budget of this run in minutes: stop, save and exit 0 when it is spent "
                             "(continue later with --resume) (default: no limit)")
@@ -224,7 +227,7 @@ def run(args) -> int:
     common = dict(steps=args.steps, batch_size=args.batch_size, lr=args.lr, seed=args.seed, resume=args.resume,
                   progress=not args.no_progress, log_every=args.log_every, save_every=args.save_every,
                   max_minutes=args.max_minutes, device=args.device, weight_decay=args.weight_decay,
-                  num_workers=args.workers, command_line=command_line(args, out))
+                  num_workers=args.workers, command_line=command_line(args, out), init_from=args.init)
     if args.kind == "anchornet":
         from genhoi_core.training.anchornet import train_anchornet
 

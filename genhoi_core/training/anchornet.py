@@ -13,6 +13,7 @@ import warnings
 from torch import nn
 
 from genhoi_core.models.anchornet import AnchorNet, AnchorNetConfig
+from genhoi_core.training import checkpoint as ckpt
 from genhoi_core.training.loop import (TrainingError, TrainOptions, TrainResult, cleanup_distributed, data_summary,
                                        preflight, run_training, seed_everything, setup_distributed,
                                        store_text_embeddings)
@@ -38,12 +39,15 @@ def train_anchornet(data_dir: str | os.PathLike, out_dir: str | os.PathLike, *,
                     lr: float = 3e-4, seed: int = 0, resume: bool = False, progress: bool = True,
                     log_every: int = 50, save_every: int = 1000, max_minutes: float | None = None,
                     device: str = "cpu", weight_decay: float = 0.0, num_workers: int = 0,
-                    contact_only: bool = False, command_line: str | None = None) -> TrainResult:
+                    contact_only: bool = False, command_line: str | None = None,
+                    init_from: str | os.PathLike | None = None) -> TrainResult:
     """Train AnchorNet on frames (10 fps) of a dataset built by ``genhoi data build``.
 
     ``contact_only`` keeps only frames where a hand touches the object. The other
-    arguments are those of :func:`genhoi_core.training.train_contactdm`.
+    arguments are those of :func:`genhoi_core.training.train_contactdm` (``init_from``:
+    fine-tune from that checkpoint's weights, ignored when resuming).
     """
+    from genhoi_core.training.contactdm import initial_weights
     from genhoi_core.data.dataset import AnchorFrameDataset
     from genhoi_core.data.store import HOIStore
 
@@ -63,9 +67,12 @@ def train_anchornet(data_dir: str | os.PathLike, out_dir: str | os.PathLike, *,
                                 + (" with hand contact" if contact_only else ""))
         seed_everything(seed)
         network = AnchorNet(config)
+        if init_from is not None and not (resume and ckpt.has_checkpoint(out_dir)):
+            network.load_state_dict(initial_weights(init_from, kind="anchornet", config=config)[0])
         return run_training(kind="anchornet", out_dir=out_dir, loss_module=AnchorNetLoss(network), config=config,
                             dataset=dataset, options=options, dist=dist,
                             extra={"data": data_summary(store), "frames": len(dataset),
-                                   "contact_only": contact_only})
+                                   "contact_only": contact_only,
+                                   "init_from": None if init_from is None else str(init_from)})
     finally:
         cleanup_distributed(dist)

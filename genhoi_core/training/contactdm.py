@@ -111,6 +111,16 @@ def _build_dataset(data_dir, config: ContactDMConfig, dist: DistContext, normali
     return store, dataset
 
 
+def initial_weights(init_from, *, kind: str, config):
+    """(state dict, normaliser or None) of a checkpoint to fine-tune from; its config must equal ``config``."""
+    from genhoi_core.models.loading import load_model
+
+    model, init_config, extras = load_model(init_from, kind=kind)
+    if init_config != config:
+        raise TrainingError(f"--init {init_from}: its config differs from this run's ({init_config} vs {config})")
+    return {k: v.detach().clone() for k, v in model.state_dict().items()}, extras.get("normalizer")
+
+
 def _resume_normalizer(out_dir, resume: bool):
     """The normaliser saved in a checkpoint being resumed (so the features match), else None."""
     if not (resume and ckpt.has_checkpoint(out_dir)):
@@ -130,8 +140,13 @@ def train_contactdm(data_dir: str | os.PathLike, out_dir: str | os.PathLike, *, 
                     max_minutes: float | None = None,
                     device: str = "cpu", weight_decay: float = 0.0, num_workers: int = 0,
                     command_line: str | None = None, kind: str = "contactdm",
-                    object_loss_weight: float = OBJECT_LOSS_WEIGHT) -> TrainResult:
+                    object_loss_weight: float = OBJECT_LOSS_WEIGHT,
+                    init_from: str | os.PathLike | None = None) -> TrainResult:
     """Train ContactDM on a dataset built by ``genhoi data build``; checkpoints go to ``out_dir``.
+
+    ``init_from``: a checkpoint of the same kind and config to fine-tune from (its
+    EMA weights and its feature normaliser, so the pretrained weights see the
+    features they were trained on); ignored when resuming.
 
     ``steps`` is the total number of optimiser steps (also when resuming);
     ``batch_size`` is per process; ``max_minutes`` bounds this invocation's wall
@@ -149,16 +164,21 @@ def train_contactdm(data_dir: str | os.PathLike, out_dir: str | os.PathLike, *, 
     dist = setup_distributed(device)
     try:
         normalizer = _resume_normalizer(out_dir, resume)
+        initial = None
+        if init_from is not None and normalizer is None:
+            initial, normalizer = initial_weights(init_from, kind=kind, config=config)
         store, dataset = _build_dataset(data_dir, config, dist, normalizer)
         seed_everything(seed)  # the same initial weights on every rank
         network = ContactDM(config)
+        if initial is not None:
+            network.load_state_dict(initial)
         loss_module = ContactDMLoss(network, NoiseSchedule.cosine(config.num_timesteps),
                                     object_loss_weight=object_loss_weight)
         return run_training(kind=kind, out_dir=out_dir, loss_module=loss_module, config=config, dataset=dataset,
                             options=options, dist=dist, ema_decay=ema_decay, ema_start_step=ema_start_step,
                             ema_every=ema_update_every,
                             normalizer=dataset.normalizer,
-                            extra={"data": data_summary(store),
+                            extra={"data": data_summary(store), "init_from": None if init_from is None else str(init_from),
                                    "diffusion": {"num_timesteps": config.num_timesteps, "schedule": "cosine",
                                                  "prediction": "x0", "loss": "l1",
                                                  "object_loss_weight": object_loss_weight}})

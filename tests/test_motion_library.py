@@ -1,0 +1,79 @@
+"""The motion library (motion source (b)): typed, size-aware retrieval and its file format."""
+
+import numpy as np
+import pytest
+import torch
+
+from genhoi_core.data.generator import generate_sequence
+from genhoi_core.errors import FileFormatError
+from genhoi_core.motion_library import MotionLibrary, object_size
+
+
+class _HashEncoder:
+    """A deterministic stand-in text encoder: a text's embedding depends on its words only."""
+
+    name = "minilm"
+
+    def encode(self, texts):
+        rows = []
+        for text in texts:
+            vec = np.zeros(16)
+            for word in text.lower().replace(".", "").split():
+                vec[sum(map(ord, word)) % 16] += 1.0
+            rows.append(vec / max(np.linalg.norm(vec), 1e-9))
+        return torch.tensor(np.array(rows), dtype=torch.float32)
+
+
+@pytest.fixture(scope="module")
+def sequences():
+    return [generate_sequence(seed, interaction=kind, split="seen")
+            for seed, kind in ((0, "push"), (1, "push"), (2, "lift_carry"), (3, "rotate"))]
+
+
+@pytest.fixture(scope="module")
+def library(sequences):
+    return MotionLibrary.from_sequences(sequences, _HashEncoder())
+
+
+def test_library_knows_each_motions_type_and_object_size(library, sequences):
+    assert library.interactions.tolist() == ["push", "push", "lift_carry", "rotate"]
+    assert library.object_sizes.shape == (4, 3)
+    np.testing.assert_allclose(library.object_sizes[2], object_size(sequences[2].object_mesh))
+    assert (library.object_sizes[:, 0] >= library.object_sizes[:, 1]).all()
+
+
+def test_retrieval_keeps_the_asked_type_and_prefers_the_closer_size(library, monkeypatch):
+    from genhoi_core import motion_library
+
+    query = _HashEncoder().encode(["push the box forward"])[0]
+    ranked = library.ranked(query, interaction="push")
+    assert [i for i, _, _ in ranked] == [1, 0]  # only pushes, by text ("Push the chair forward." first)
+    assert library.ranked(query, interaction="push", size=library.object_sizes[1])[0][0] == 1
+    # The two pushes' objects are 0.90 and 0.73 m tall: with size counting more than text, the size decides.
+    monkeypatch.setattr(motion_library, "SIZE_WEIGHT", 5.0)
+    assert library.ranked(query, interaction="push", size=library.object_sizes[0])[0][0] == 0
+    motions = library.retrieve(query, num_frames=130, interaction="rotate", count=2)
+    assert [m.metadata["library_index"] for m in motions] == [3, 3]  # one rotate: repeated
+    assert motions[0].metadata["retrieved_interaction"] == "rotate" and motions[0].num_frames == 130
+    everything = library.ranked(query, interaction="kick")  # a type the library lacks: all motions
+    assert sorted(i for i, _, _ in everything) == [0, 1, 2, 3]
+
+
+def test_typed_library_round_trips_and_version_1_files_still_load(library, tmp_path):
+    path = tmp_path / "lib.npz"
+    library.save(path)
+    loaded = MotionLibrary.load(path)
+    assert loaded.interactions.tolist() == library.interactions.tolist()
+    np.testing.assert_allclose(loaded.object_sizes, library.object_sizes, rtol=1e-6)
+    with np.load(path) as data:
+        old = {k: data[k] for k in data.files if k not in ("interactions", "object_sizes")}
+    old["version"] = np.array(1)
+    np.savez(tmp_path / "v1.npz", **old)
+    v1 = MotionLibrary.load(tmp_path / "v1.npz")
+    assert v1.interactions is None and len(v1) == 4
+    query = _HashEncoder().encode(["rotate it"])[0]
+    assert len(v1.retrieve(query, num_frames=10, interaction="push", size=np.ones(3), count=3)) == 3
+    bad = dict(old, version=np.array(2), interactions=np.array(["push"]), object_sizes=np.ones((1, 3)))
+    np.savez(tmp_path / "bad.npz", **bad)
+    with pytest.raises(FileFormatError, match="interactions / object_sizes"):
+        MotionLibrary.load(tmp_path / "bad.npz")
