@@ -52,5 +52,8 @@ def test_run_reports_every_result_and_summarises_per_set(heldout):
     assert all(r["bone_length_range_cm"] < 0.1 for r in rows)  # the finished body is one body
     summary = report["sets"]["heldout"]
     assert summary["count"] == 2 and summary["plausible"] == np.mean([r["plausible"] for r in rows])
+    assert all(r["read_as"] in PROMPTS or r["read_as"] in ("tip_over", "place_at_height") for r in rows)
+    assert summary["text_read_correctly"] == np.mean([r["read_as"] == r["kind"] for r in rows])
+    assert summary["plausible_and_follows_text"] <= min(summary["plausible"], summary["follows_text"])
     text = plaus.markdown(report, command="genhoi eval plausibility --out x")
     assert "| heldout | 2 |" in text and "best of 2" in text

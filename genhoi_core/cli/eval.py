@@ -71,12 +71,13 @@ def add_parser(subparsers) -> None:
     gen.set_defaults(func=_generation)
     plaus = commands.add_parser(
         "plausibility", help="how often default `genhoi generate` passes its MuJoCo check (splits + held-out set)",
-        description="Run default `genhoi generate` (motion from the prior, DDIM-50 + guidance, finishing, best of "
+        description="Run default `genhoi generate` (DDIM-50 + guidance, finishing, best of "
                     "--candidates) on the first --count (text, object) pairs of the unseen and cross-dataset "
                     "test splits (built into --data-dir if absent) and on the developers' held-out set (trimesh "
                     "primitives and pybullet_data meshes in no split, 0.2-0.8 m, written to --data-dir/heldout, "
                     "prompts of every interaction type). Reports the fraction passing the MuJoCo check, the "
-                    "failure reasons, keyframe seams, bone-length range and untouched-motion frames. Writes "
+                    "failure reasons, whether the result does what the prompt asks (the rule of its interaction "
+                    "type), keyframe seams, bone-length range and untouched-motion frames. Writes "
                     "OUT/plausibility.md and OUT/plausibility.json. About 5-10 s per result on 2 CPU cores.")
     plaus.add_argument("--out", required=True, metavar="DIR", help="write plausibility.md/.json here")
     plaus.add_argument("--data-dir", default=None, metavar="DIR", help="test splits and held-out meshes "
@@ -88,6 +89,8 @@ def add_parser(subparsers) -> None:
                        help="comma-separated sets among seen, unseen, cross_dataset, heldout")
     plaus.add_argument("--candidates", type=int, default=4, metavar="N", help="best-of-N (default 4)")
     plaus.add_argument("--weights", default=None, metavar="DIR", help="weights dir (default: the shipped weights)")
+    plaus.add_argument("--motion-source", default=None, choices=("prior", "retrieval"),
+                       help="where the human motion comes from (default: genhoi generate's default)")
     plaus.add_argument("--seed", type=int, default=0, help="base seed: result i uses seed + i (default 0)")
     plaus.set_defaults(func=_plausibility)
 
@@ -269,7 +272,8 @@ def _plausibility(args) -> int:
         print(f"[{done}/{total}] {row['set']} {row['object']} {row['kind']}: "
               f"{'plausible' if row['plausible'] else 'implausible'} ({row['wall_s']:.1f} s)", flush=True)
 
-    report = plaus.run(pipeline, items, candidates=args.candidates, progress=progress)
+    report = plaus.run(pipeline, items, candidates=args.candidates, progress=progress,
+                       motion_source=args.motion_source)
     command = "genhoi " + " ".join(shlex.quote(a) for a in sys.argv[1:])
     out.mkdir(parents=True, exist_ok=True)
     atomic_write_text(out / "plausibility.json", json.dumps({**report, "command": command}, indent=2))

@@ -32,6 +32,10 @@ PROMPTS = {
     "pull": "drag the {noun} back towards yourself",
     "pick_place": "move the {noun} over to the side",
     "rotate": "spin the {noun} around on the spot",
+    "lift_overhead": "hoist the {noun} up above your head",
+    "carry_one_hand": "walk off holding the {noun} in just one hand",
+    "drag_one_hand": "pull the {noun} along the floor behind you with one hand",
+    "kick": "kick the {noun} across the room",
 }
 _RANDOM_URDFS = (517, 603, 688, 742, 811, 905)  # >= 500: never in the cross-dataset split
 

@@ -53,26 +53,36 @@ def _reason_kind(reason: str) -> str:
     return re.split(r"[:(0-9]", reason, maxsplit=1)[0].strip()
 
 
-def run(pipeline, items: list[PlausibilityItem], *, candidates: int = 4, sampler=None, progress=None) -> dict:
+def run(pipeline, items: list[PlausibilityItem], *, candidates: int = 4, sampler=None, progress=None,
+        motion_source: str | None = None) -> dict:
     """Generate every item with the pipeline's defaults (``sampler``: None = the default DDIM-50 +
-    guidance) and collect verdicts and figures per set."""
+    guidance; ``motion_source``: None = the pipeline's default) and collect verdicts and figures per set.
+
+    "follows the text" applies the rule of the item's own interaction type (what the prompt was
+    written to ask); "text read as" is the type the pipeline found through the text encoder.
+    """
+    from genhoi_core.metrics.compliance import text_compliance
+
     rows = []
     start = time.perf_counter()
     for n, item in enumerate(items):
         t0 = time.perf_counter()
-        result = pipeline.generate(item.text, item.mesh, seed=item.seed, candidates=candidates, sampler=sampler)
+        result = pipeline.generate(item.text, item.mesh, seed=item.seed, candidates=candidates, sampler=sampler,
+                                   motion_source=motion_source)
         report = result.report
+        read_as = pipeline.text_interaction(item.text)
         rows.append({"set": item.set_name, "object": item.object_name, "kind": item.kind, "text": item.text,
                      "seed": item.seed, "plausible": bool(report.plausible), "reasons": list(report.reasons),
+                     "motion_source": result.motion_source, "read_as": read_as,
                      "candidates_plausible": sum(bool(c.report.plausible) for c in result.candidates),
-                     "follows_text": next(c.follows_text for c in result.candidates if c.chosen),
+                     "follows_text": bool(text_compliance(result.sequence, interaction=item.kind).passed),
                      "max_penetration_cm": report.max_penetration_cm,
                      "object_floor_penetration_cm": report.object_floor_penetration_max_cm,
                      "longest_floating_run": report.longest_floating_run,
                      **physical_figures(result.sequence), "wall_s": time.perf_counter() - t0})
         if progress is not None:
             progress(n + 1, len(items), rows[-1])
-    return {"candidates": candidates, "rows": rows, "sets": summarise(rows),
+    return {"candidates": candidates, "motion_source": motion_source, "rows": rows, "sets": summarise(rows),
             "wall_s": time.perf_counter() - start}
 
 
@@ -81,19 +91,23 @@ def summarise(rows: list[dict]) -> dict:
     for name in dict.fromkeys(r["set"] for r in rows):
         mine = [r for r in rows if r["set"] == name]
         reasons = collections.Counter(_reason_kind(x) for r in mine if not r["plausible"] for x in r["reasons"])
-        by_kind = collections.defaultdict(list)
+        by_kind, text_by_kind = collections.defaultdict(list), collections.defaultdict(list)
         for r in mine:
             by_kind[r["kind"]].append(r["plausible"])
+            text_by_kind[r["kind"]].append(r["follows_text"] and r["plausible"])
         out[name] = {
             "count": len(mine), "plausible": float(np.mean([r["plausible"] for r in mine])),
             "candidates_plausible_mean": float(np.mean([r["candidates_plausible"] for r in mine])),
             "follows_text": float(np.mean([r["follows_text"] for r in mine])),
+            "plausible_and_follows_text": float(np.mean([r["follows_text"] and r["plausible"] for r in mine])),
+            "text_read_correctly": float(np.mean([r["read_as"] == r["kind"] for r in mine])),
             "max_penetration_cm": float(np.max([r["max_penetration_cm"] for r in mine])),
             "object_below_floor_cm_max": float(np.max([r["object_floor_penetration_cm"] for r in mine])),
             "keyframe_seams": float(np.sum([r["keyframe_seams"] for r in mine])),
             "bone_length_range_cm_max": float(np.max([r["bone_length_range_cm"] for r in mine])),
             "untouched_motion_frames": float(np.sum([r["untouched_motion_frames"] for r in mine])),
             "by_kind": {k: float(np.mean(v)) for k, v in sorted(by_kind.items())},
+            "text_by_kind": {k: float(np.mean(v)) for k, v in sorted(text_by_kind.items())},
             "failure_reasons": dict(reasons.most_common()),
             "wall_s_mean": float(np.mean([r["wall_s"] for r in mine])),
         }
@@ -101,22 +115,24 @@ def summarise(rows: list[dict]) -> dict:
 
 
 def markdown(report: dict, *, command: str) -> str:
+    source = report.get("motion_source") or "the pipeline's default"
     lines = [f"Command: `{command}`", "",
-             f"Default `genhoi generate` (motion from the prior, DDIM-50 + guidance, finishing, best of "
+             f"`genhoi generate` (motion source: {source}, DDIM-50 + guidance, finishing, best of "
              f"{report['candidates']}); wall time {report['wall_s'] / 60:.1f} min.", "",
-             "| set | results | MuJoCo plausible | follows the text | plausible candidates (of N, mean) | "
-             "max penetration (cm) | object below floor, max (cm) | seams (frames, total) | "
-             "bone-length range, max (cm) | untouched motion (frames, total) |",
-             "|---|---|---|---|---|---|---|---|---|---|"]
+             "| set | results | MuJoCo plausible | follows the text | both | text read as its type | "
+             "plausible candidates (of N, mean) | max penetration (cm) | object below floor, max (cm) | "
+             "seams (frames, total) | bone-length range, max (cm) | untouched motion (frames, total) |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for name, s in report["sets"].items():
         lines.append(f"| {name} | {s['count']} | {s['plausible']:.0%} | {s['follows_text']:.0%} | "
+                     f"{s['plausible_and_follows_text']:.0%} | {s['text_read_correctly']:.0%} | "
                      f"{s['candidates_plausible_mean']:.2f} | "
                      f"{s['max_penetration_cm']:.2f} | {s['object_below_floor_cm_max']:.2f} | "
                      f"{s['keyframe_seams']:.0f} | {s['bone_length_range_cm_max']:.3f} | "
                      f"{s['untouched_motion_frames']:.0f} |")
     for name, s in report["sets"].items():
-        lines += ["", f"**{name}**: plausible per interaction type: "
-                  + ", ".join(f"{k} {v:.0%}" for k, v in s["by_kind"].items())]
+        lines += ["", f"**{name}**, per interaction type, plausible / plausible and following the text: "
+                  + ", ".join(f"{k} {v:.0%} / {s['text_by_kind'][k]:.0%}" for k, v in s["by_kind"].items())]
         if s["failure_reasons"]:
             lines.append("failures: " + "; ".join(f"{k} ({v})" for k, v in s["failure_reasons"].items()))
     return "\n".join(lines) + "\n"
