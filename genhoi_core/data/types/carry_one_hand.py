@@ -88,4 +88,7 @@ TYPE = InteractionType(
     prototypes=({"hand": "left", "turn": 0.0}, {"hand": "right", "turn": 0.8, "put_down": True},
                 {"hand": "right", "turn": -0.8}, {"hand": "left", "turn": 0.0, "put_down": True}),
     phrases=("Carry the {o} in one hand.", "Walk off with the {o} in one hand at your side.",
-             "Carry the {o} by your side with one hand.", "Take the {o} along in one hand."))
+             "Carry the {o} by your side with one hand.", "Take the {o} along in one hand.",
+             "Hold the {o} in a single hand and walk.",
+             "Take the {o} by one hand and walk off with it.",
+             "Walk with the {o} hanging from one hand."))

@@ -74,4 +74,7 @@ TYPE = InteractionType(
     prototypes=({"hand": "left", "turn": 0.0}, {"hand": "right", "turn": 0.0}, {"hand": "right", "turn": -0.4},
                 {"hand": "left", "turn": 0.4}),
     phrases=("Drag the {o} with one hand as you walk.", "Walk along dragging the {o} with one hand.",
-             "Tow the {o} along the floor with one hand.", "Haul the {o} along beside you with one hand."))
+             "Tow the {o} along the floor with one hand.", "Haul the {o} along beside you with one hand.",
+             "Drag the {o} behind you with one hand.",
+             "Pull the {o} along the floor with one hand as you walk.",
+             "Tow the {o} behind you with a single hand."))

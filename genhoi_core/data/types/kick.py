@@ -100,4 +100,7 @@ TYPE = InteractionType(
     compliance=C.all_of(C.foot_reaches_then_moves(), C.stays_on_floor()),
     prototypes=({"foot": "left"}, {"foot": "right"}),
     phrases=("Kick the {o}.", "Kick the {o} away.", "Boot the {o} across the floor.",
-             "Push the {o} away with your foot."))
+             "Push the {o} away with your foot.",
+             "Give the {o} a kick.",
+             "Kick the {o} forward with your foot.",
+             "Kick the {o} along the floor."))

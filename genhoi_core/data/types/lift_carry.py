@@ -89,4 +89,8 @@ TYPE = InteractionType(
         "Carry the {o}.",
         "Carry the {o} somewhere else.",
         "Take the {o} and walk away with it.",
-        "Walk while holding the {o}."))
+        "Walk while holding the {o}.",
+        "Pick up the {o} and walk forward with it.",
+        "Carry the {o} in both arms while walking.",
+        "Lift the {o} and bring it ahead.",
+        "Haul the {o} in your arms a few steps."))

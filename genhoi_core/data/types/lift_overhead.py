@@ -82,4 +82,7 @@ TYPE = InteractionType(
     name="lift_overhead", summary=__doc__.split(": ", 1)[1], script=script, texts=texts, supports=supports,
     compliance=C.all_of(C.above_head(), C.ends_on_floor()),
     phrases=("Lift the {o} over your head.", "Raise the {o} high above your head.",
-             "Hold the {o} up over your head.", "Press the {o} overhead."))
+             "Hold the {o} up over your head.", "Press the {o} overhead.",
+             "Lift the {o} high over your head.",
+             "Raise the {o} up above your head.",
+             "Hold the {o} high up overhead."))

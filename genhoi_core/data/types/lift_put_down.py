@@ -62,4 +62,8 @@ TYPE = InteractionType(
         "Lift the {o} and put it down.",
         "Raise the {o} and set it back on the floor.",
         "Pick the {o} up off the floor and put it back.",
-        "Lift the {o} up and lower it again."))
+        "Lift the {o} up and lower it again.",
+        "Raise the {o} up, then set it down again.",
+        "Pick the {o} up briefly and put it back.",
+        "Lift the {o} off the ground and lower it back down.",
+        "Hoist the {o} a little and place it back where it was."))

@@ -80,4 +80,8 @@ TYPE = InteractionType(
         "Move the {o} with one hand.",
         "Pick up the {o} with one hand and put it elsewhere.",
         "Use one hand to move the {o} to the side.",
-        "Relocate the {o} a little with one hand."))
+        "Relocate the {o} a little with one hand.",
+        "Pick up the {o} and put it somewhere else.",
+        "Relocate the {o} to another spot.",
+        "Move the {o} over to a new place.",
+        "Transfer the {o} to another place on the floor."))

@@ -84,5 +84,8 @@ TYPE = InteractionType(
     name="place_at_height", summary="two hands lift the object and put it on a raised support surface.",
     script=script, texts=texts, supports=supports, compliance=C.all_of(C.ends_raised(_MIN_RAISED)),
     phrases=("Put the {o} on the shelf.", "Place the {o} up on the ledge.", "Set the {o} on top of the counter.",
-             "Lift the {o} up onto the platform."),
+             "Lift the {o} up onto the platform.",
+             "Put the {o} up on the table.",
+             "Place the {o} onto the table top.",
+             "Set the {o} up on a high surface."),
     in_training=False)

@@ -57,4 +57,8 @@ TYPE = InteractionType(
         "Pull the {o}.",
         "Drag the {o} toward you.",
         "Haul the {o} back toward yourself.",
-        "Pull the {o} back along the floor."))
+        "Pull the {o} back along the floor.",
+        "Pull the {o} closer.",
+        "Tug the {o} backwards along the floor.",
+        "Draw the {o} in towards you.",
+        "Drag the {o} back to yourself with both hands."))

@@ -50,4 +50,8 @@ TYPE = InteractionType(
         "Push the {o}.",
         "Shove the {o} away from you.",
         "Slide the {o} across the floor.",
-        "Push the {o} away."))
+        "Push the {o} away.",
+        "Nudge the {o} forward with both hands.",
+        "Slide the {o} ahead along the ground.",
+        "Push the {o} away from you.",
+        "Shove the {o} forward along the ground."))

@@ -70,4 +70,8 @@ TYPE = InteractionType(
         "Rotate the {o}.",
         "Spin the {o} around on the floor.",
         "Turn the {o} in place.",
-        "Twist the {o} around without lifting it."))
+        "Twist the {o} around without lifting it.",
+        "Turn the {o} to face the other way.",
+        "Turn the {o} around on the spot.",
+        "Rotate the {o} without moving it away.",
+        "Twist the {o} around in place."))

@@ -71,7 +71,10 @@ TYPE = InteractionType(
     name="tip_over", summary=__doc__.split(": ", 1)[1], script=script, texts=texts, supports=supports,
     compliance=C.all_of(C.tipped(), C.ends_on_floor()),
     phrases=("Tip the {o} over.", "Knock the {o} over onto its side.", "Tilt the {o} until it lies down.",
-             "Turn the {o} over onto another face."),
+             "Turn the {o} over onto another face.",
+             "Knock the {o} over.",
+             "Topple the {o}.",
+             "Push the {o} over onto its side."),
     # out of random draws for now: some seeds find no valid attempt in 6 objects x 8 tries (seed 500, seen:
     # "body runs into the free object by 0.063 m" at the release), which would stop a dataset build
     in_training=False)
