@@ -166,8 +166,9 @@ class GenHOIPipeline:
             text: the command, e.g. "lift the box and put it down".
             mesh: an ObjectMesh or a path to a mesh file (metres).
             motion: a human motion to follow (its object channels are ignored).
-                Without it the motion comes from ``motion_source``: "prior"
-                (default) or "retrieval" from the motion library by text.
+                Without it the motion comes from ``motion_source``: "retrieval"
+                from the motion library (by the text's interaction type and the
+                object's size) or "prior"; default: :meth:`default_motion_source`.
             num_frames: output length at 30 fps, 1..MAX_FRAMES.
             seed: seeds every random draw, so equal inputs give equal outputs.
             sampler: DDIM/DDPM and guidance options.
@@ -203,7 +204,7 @@ class GenHOIPipeline:
                 raise SequenceError(f"motion must be an HOISequence, got {type(motion).__name__}")
             source, motions = "given", [motion] * count
         else:
-            source = motion_source or ("prior" if self.prior is not None else "retrieval")
+            source = motion_source or self.default_motion_source()
             if source not in MOTION_SOURCES[1:]:
                 raise OptionsError(f"motion_source must be one of {MOTION_SOURCES[1:]}, got {source!r}")
             motions = self._motions_from_source(source, text_emb, geometry, num_frames, generator, sampler,
@@ -308,6 +309,13 @@ class GenHOIPipeline:
         return stage1.keyframe_object_poses(self.anchornet, window, keyframes, geometry, text_emb, surface)
 
     # -- motion sources ------------------------------------------------------
+
+    def default_motion_source(self) -> str:
+        """"retrieval" when the motion library knows each motion's interaction type and object size
+        (typed retrieval follows the text far more often than the prior: docs/evaluation.md), else
+        "prior" when one is installed, else "retrieval"."""
+        typed = self.motion_library is not None and self.motion_library.interactions is not None
+        return "retrieval" if typed or self.prior is None else "prior"
 
     def sample_prior(self, text: str, mesh, *, num_frames: int = rep.WINDOW_FRAMES, seed: int = 0,
                      sampler: SamplerOptions | None = None,

@@ -34,6 +34,10 @@ def test_plan_is_checked():
         EvalPlan(num_sequences=1)
     with pytest.raises(GenHOIError, match="ablation_splits must be among"):
         EvalPlan(ablation_splits=("kitchen",))
+    with pytest.raises(GenHOIError, match="unknown interaction type"):
+        EvalPlan(interactions=("juggle",))
+    with pytest.raises(GenHOIError, match="candidates must be an integer"):
+        EvalPlan(candidates=0)
     quick = EvalPlan.quick()
     assert quick.num_sequences < EvalPlan().num_sequences and quick.ablation_splits == ("unseen",)
 
@@ -42,6 +46,23 @@ def test_a_split_built_from_other_settings_is_refused(tmp_path):
     build_dataset(tmp_path / "test_seen", num=2, seed=7, split="seen", workers=1)
     with pytest.raises(GenHOIError, match="seed 7"):
         ensure_split(tmp_path, EvalSplit("seen", "seen", 1), 2)
+
+
+def test_a_plan_restricted_to_some_types_evaluates_only_those(tmp_path):
+    from genhoi_core.data.store import HOIStore
+
+    plan = EvalPlan(num_sequences=2, reference_sequences=6, steps=1, ablation_splits=(), interactions=("push", "pull"),
+                    candidates=1, finishing=False)
+    store = HOIStore(ensure_split(tmp_path, EvalSplit("seen", "seen", 1), 6))
+    from genhoi_core.evaluation.tables import TableRunner
+    from genhoi_core.pipeline import GenHOIPipeline
+
+    runner = TableRunner(GenHOIPipeline.from_pretrained(), plan=plan, progress=False)
+    wanted = [r.interaction for r in store.records if r.interaction in ("push", "pull")][:2]
+    rows = runner.evaluate_split("seen", store)
+    assert rows["genhoi"]["num_sequences"] == len(wanted) >= 1
+    assert sum(v["count"] for v in rows["genhoi"]["compliance_by_type"].values()) == len(wanted)
+    assert set(rows["genhoi"]["compliance_by_type"]) <= {"push", "pull"}
 
 
 def test_tables_one_to_five_end_to_end(tmp_path):
@@ -86,6 +107,7 @@ def test_tables_one_to_five_end_to_end(tmp_path):
 @pytest.mark.parametrize("argv,message", [
     (["eval"], "genhoi eval needs --out DIR"),
     (["eval", "--out", "unused", "--num-sequences", "1"], "num_sequences must be in [2, reference_sequences=200]"),
+    (["eval", "--out", "unused", "--interactions", "push,juggle"], "unknown interaction type(s) ['juggle']"),
 ])
 def test_cli_refuses_bad_plans_with_one_line(argv, message, capsys, tmp_path, monkeypatch):
     from genhoi_core.cli import main

@@ -35,6 +35,14 @@ def add_parser(subparsers) -> None:
     parser.add_argument("--data-dir", default=None, metavar="DIR",
                         help="where the test splits are (built there if absent) (default: OUT/data)")
     parser.add_argument("--weights", default=None, metavar="DIR", help="weights dir (default: the shipped weights)")
+    parser.add_argument("--interactions", default="", metavar="LIST",
+                        help="comma-separated interaction types: evaluate only test sequences of these "
+                             "(default: all)")
+    parser.add_argument("--candidates", type=int, default=4, metavar="N",
+                        help="best-of-N of the GenHOI rows (default 4, as genhoi generate)")
+    parser.add_argument("--no-finishing", action="store_true",
+                        help="GenHOI rows without stage 3's finishing (with --candidates 1: the stage-2 "
+                             "output, the pipeline before stage 3)")
     parser.add_argument("--ablation-weights", default=None, metavar="DIR",
                         help="ContactDM ablation checkpoints {k1,k3,k5,k8,uniform,additive} "
                              "(default: WEIGHTS/ablations)")
@@ -109,8 +117,9 @@ def _tables(args) -> int:
         raise GenHOIError("genhoi eval needs --out DIR (or a subcommand: anchornet, generation)")
     torch.manual_seed(args.seed)
     plan = EvalPlan.quick() if args.quick else EvalPlan()
-    plan = dataclasses.replace(plan, seed=args.seed, **({"num_sequences": args.num_sequences}
-                                                       if args.num_sequences is not None else {}))
+    plan = dataclasses.replace(plan, seed=args.seed, candidates=args.candidates, finishing=not args.no_finishing,
+                               interactions=tuple(k.strip() for k in args.interactions.split(",") if k.strip()),
+                               **({"num_sequences": args.num_sequences} if args.num_sequences is not None else {}))
     data_dir = Path(args.data_dir) if args.data_dir else Path(args.out) / "data"
     report = run_tables(plan, data_dir=data_dir, weights_dir=args.weights, ablation_dir=args.ablation_weights,
                         progress=not args.no_progress)

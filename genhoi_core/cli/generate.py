@@ -39,8 +39,11 @@ def add_parser(subparsers) -> None:
     parser.add_argument("--no-guidance", action="store_true", help="switch off reconstruction guidance")
     parser.add_argument("--motion", metavar="FILE",
                         help="human motion to follow: a genhoi sequence .npz or an AMASS-style .npz")
-    parser.add_argument("--motion-source", choices=("prior", "retrieval"), default="prior",
-                        help="where the motion comes from without --motion (default: the trained prior)")
+    parser.add_argument("--motion-source", choices=("prior", "retrieval"), default=None,
+                        help="where the motion comes from without --motion: 'retrieval' (a motion library motion "
+                             "of the interaction type the text asks for, made for an object of this size) or "
+                             "'prior' (sampled from the text + object prior) (default: retrieval with the "
+                             "shipped weights)")
     parser.add_argument("--weights", metavar="DIR", help="weights directory (default: the shipped weights)")
     parser.add_argument("--device", default="cpu", help="torch device (default cpu)")
     parser.add_argument("--no-video", action="store_true", help="skip the GIF")

@@ -67,6 +67,9 @@ class EvalPlan:
     reference_sequences: int = 200  # ground-truth sequences per split (built; FID reference)
     steps: int = 10  # DDIM steps, with reconstruction guidance
     seed: int = 0  # sequence i uses seed + i
+    interactions: tuple[str, ...] = ()  # only test sequences of these types (empty: all)
+    candidates: int = 4  # best-of-N of each generated row (1 with finishing off: the stage-2 pipeline)
+    finishing: bool = True  # stage 3 finishing of every candidate
 
     def __post_init__(self):
         if not 2 <= self.num_sequences <= self.reference_sequences:
@@ -75,6 +78,13 @@ class EvalPlan:
         names = {s.name for s in TEST_SPLITS}
         if not set(self.ablation_splits) <= names:
             raise GenHOIError(f"ablation_splits must be among {sorted(names)}, got {self.ablation_splits}")
+        from genhoi_core.data.types import INTERACTIONS
+
+        unknown = sorted(set(self.interactions) - set(INTERACTIONS))
+        if unknown:
+            raise GenHOIError(f"unknown interaction type(s) {unknown}; valid: {', '.join(INTERACTIONS)}")
+        if isinstance(self.candidates, bool) or not isinstance(self.candidates, int) or not 1 <= self.candidates <= 16:
+            raise GenHOIError(f"candidates must be an integer in [1, 16], got {self.candidates!r}")
 
     @classmethod
     def quick(cls) -> "EvalPlan":
@@ -167,7 +177,8 @@ class TableRunner:
 
         plan = self.plan
         sampler = sampler_options(plan.steps)
-        gt = [store.sequence(i) for i in range(plan.num_sequences)]
+        chosen = [i for i, r in enumerate(store.records) if not plan.interactions or r.interaction in plan.interactions]
+        gt = [store.sequence(i) for i in chosen[:plan.num_sequences]]
         interactions = [self.classifier.classify([s.text], nouns=_object_nouns(s))[0] for s in gt]
         self.ground_truth_compliance[name] = compliance_by_type(
             [{"text_compliance": float(_compliance.text_compliance(s, interaction=k).passed)}
@@ -175,10 +186,13 @@ class TableRunner:
         ablations = self.ablations if name in plan.ablation_splits else {}
         generated: dict[str, list] = {m: [] for m in (*METHODS, *ablations)}
         for i, seq in enumerate(tqdm(gt, desc=f"eval {name}", unit="seq", disable=not self.progress)):
-            for method, out in generate_methods(self.pipeline, seq, sampler=sampler, seed=plan.seed + i).items():
+            options = {"candidates": plan.candidates, "finishing": plan.finishing}
+            for method, out in generate_methods(self.pipeline, seq, sampler=sampler, seed=plan.seed + i,
+                                                **options).items():
                 generated[method].append(out)
             for variant, pipeline in ablations.items():
-                out = generate_methods(pipeline, seq, sampler=sampler, seed=plan.seed + i, methods=("genhoi",))
+                out = generate_methods(pipeline, seq, sampler=sampler, seed=plan.seed + i, methods=("genhoi",),
+                                       **options)
                 generated[variant].append(out["genhoi"])
         reference = text = None
         if self.extractor is not None:  # the first num_sequences of the reference set are gt
@@ -270,7 +284,10 @@ def tables_markdown(report: dict, *, command: str) -> str:
            f" DDIM-{plan['steps']} + guidance; FID against {plan['reference_sequences']} ground-truth motions of the "
            f"split; synthetic data (`genhoi data build`, splits: "
            + ", ".join(f"{n} seed {s['seed']}" for n, s in report["splits"].items())
-           + f"); wall time {report['wall_s'] / 60:.1f} min.", ""]
+           + f"); GenHOI rows: best of {plan.get('candidates', 4)}, finishing "
+           + ("on" if plan.get("finishing", True) else "off")
+           + (f"; only {', '.join(plan['interactions'])}" if plan.get("interactions") else "")
+           + f"; wall time {report['wall_s'] / 60:.1f} min.", ""]
     titles = {"seen": "Table 1: seen objects", "unseen": "Table 2: unseen object categories",
               "cross_dataset": "Table 3: cross-dataset objects (pybullet_data)"}
     for split, title in titles.items():
