@@ -52,7 +52,7 @@ class BatchOptions:
     steps: int = 50  # DDIM steps (ignored by ddpm)
     guidance: bool = True  # reconstruction guidance in the last steps
     candidates: int = 1  # samples per item; the MuJoCo check picks the best (pipeline API)
-    motion_source: str = "prior"
+    motion_source: str = "default"  # "default" (the pipeline's: typed retrieval), "retrieval" or "prior"
 
     def __post_init__(self):
         for name in ("frames", "steps", "candidates"):
@@ -61,8 +61,8 @@ class BatchOptions:
                 raise BatchSpecError(f"options.{name} must be a positive integer, got {value!r}")
         if self.sampler not in _SAMPLERS:
             raise BatchSpecError(f"options.sampler must be one of {', '.join(_SAMPLERS)}, got {self.sampler!r}")
-        if self.motion_source not in _MOTION_SOURCES:
-            raise BatchSpecError(f"options.motion_source must be one of {', '.join(_MOTION_SOURCES)}, "
+        if self.motion_source not in ("default", *_MOTION_SOURCES):
+            raise BatchSpecError(f"options.motion_source must be one of default, {', '.join(_MOTION_SOURCES)}, "
                                  f"got {self.motion_source!r}")
         if not isinstance(self.guidance, bool):
             raise BatchSpecError(f"options.guidance must be true or false, got {self.guidance!r}")

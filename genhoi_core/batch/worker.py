@@ -84,7 +84,7 @@ class BatchWorker:
                "prompt": item.prompt, "seed": item.seed, "worker_pid": os.getpid()}
         try:
             kwargs = {"seed": item.seed, "num_frames": self.options.frames, "sampler": self.sampler,
-                      "motion_source": self.options.motion_source}
+                      "motion_source": None if self.options.motion_source == "default" else self.options.motion_source}
             kwargs.update(self.verify_kwargs)
             result = self.pipeline.generate(item.prompt, mesh, **kwargs)
             seq = result.sequence
