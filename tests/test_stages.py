@@ -176,3 +176,17 @@ def test_finishing_keeps_the_object_path_and_the_texts_intent(interaction, seed)
     hands = [skeleton.LEFT_HAND, skeleton.RIGHT_HAND]
     moved = np.linalg.norm(out.joints[held][:, hands] - truth.joints[held][:, hands], axis=-1)
     assert np.median(moved) < 0.05  # the arms are re-solved a few cm at most
+
+
+def test_a_kicked_object_slides_with_the_foot_instead_of_resting():
+    """A foot on the object while it moves (no hand on it) is a foot-driven phase: the object keeps its
+    slide (the kick's text rule holds), on the floor, then rests."""
+    from genhoi_core.metrics.compliance import text_compliance
+
+    truth = generate_sequence(5, interaction="kick", split="seen")
+    out = finish(truth)
+    phases = out.metadata["finishing"]["phases"]
+    assert [p["mode"] for p in phases] == ["foot"] and phases[0]["hands"] == []
+    assert text_compliance(out, interaction="kick").passed
+    assert np.abs(out.object_pos - truth.object_pos).max() < 0.03  # metres
+    assert not (out.contacts[:, :2] > 0.5).any()  # no hand is labelled on it

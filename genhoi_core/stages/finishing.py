@@ -78,6 +78,9 @@ class FinishingConfig:
     grasp_height_fractions: tuple[float, ...] = (0.7, 0.5, 0.85)
     path_smoothing_frames: float = 2.0  # Gaussian sigma (frames) of the object's path
     max_reach_error: float = 0.03  # m; a hand this far from its grasp target has not reached it
+    foot_reach: float = 0.08  # m; a foot joint this close to the object's surface touches it (joints sit inside the foot)
+    foot_push_speed: float = 0.004  # m per frame; ContactDM moving the object this fast while a foot touches it: a kick
+    min_foot_frames: int = 4  # shorter foot-driven runs are noise
 
     def __post_init__(self):
         for name in ("min_phase_frames", "max_gap_frames", "reach_frames"):
@@ -97,7 +100,7 @@ class ContactPhase:
     stop: int
     hands: tuple[int, ...]
     lifts: bool = False
-    mode: str = "object"  # whose path the held object takes: "object" (ContactDM's) or "hands" (the hands' frame)
+    mode: str = "object"  # the object's path: "object" (ContactDM's), "hands" (the hands' frame), "foot" (kicked)
     grasp_local: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))  # (H, 3) object frame
     normal_local: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))  # (H, 3) outward normals
 
@@ -137,6 +140,21 @@ def contact_phases(contacts: np.ndarray, config: FinishingConfig) -> list[Contac
         hands = tuple(int(k) for k in np.flatnonzero(share >= 0.5)) or (int(np.argmax(share)),)
         phases.append(ContactPhase(start=start, stop=stop, hands=hands))
     return phases
+
+
+def foot_phases(joints: np.ndarray, net_pos: np.ndarray, net_rot: np.ndarray, sdf: GridSDF,
+                hand_phases: list[ContactPhase], config: FinishingConfig) -> list[ContactPhase]:
+    """Runs where a foot touches the object (in ContactDM's pose) and ContactDM moves it along, outside
+    every hand phase: the object is being kicked or pushed with a foot."""
+    feet = joints[:, list(skeleton.FOOT_JOINTS)]
+    local = np.einsum("tji,tkj->tki", net_rot, feet - net_pos[:, None])
+    near = (sdf(local) < config.foot_reach).any(axis=1)
+    step = np.linalg.norm(np.diff(net_pos[:, :2], axis=0, append=net_pos[-1:, :2]), axis=1)
+    mask = near & (step > config.foot_push_speed)
+    for phase in hand_phases:
+        mask[phase.start:phase.stop] = False
+    mask = clean_mask(mask, max_gap=config.max_gap_frames, min_run=config.min_foot_frames)
+    return [ContactPhase(start=a, stop=b, hands=(), mode="foot") for a, b in _runs(mask)]
 
 
 # ----------------------------------------------------------------------------- object rest pose
@@ -463,15 +481,17 @@ def _finish_once(seq: HOISequence, mesh, config: FinishingConfig, modes: dict[in
     net_yaw = np.unwrap(_yaw_of(net_rot @ rest.tilt.T))  # ContactDM's heading of the object, rest tilt removed
     # A running median first: a one-frame spike in ContactDM's path is not a motion to follow.
     net_path, net_yaw = _running_median(net_pos), _running_median(net_yaw)
+    phases = sorted(phases + foot_phases(joints, net_path, net_rot, sdf, phases, config), key=lambda p: p.start)
     cursor = 0
     starts = []  # where each phase finds the object (m)
     for i, phase in enumerate(phases):
         s, e = phase.start, phase.stop
-        phase.mode = modes.get(s, "object")
-        origin = hands_now[:, list(phase.hands)].mean(axis=1)  # (T, 3) the holding hands' frame origin
+        if phase.hands:
+            phase.mode = modes.get(s, "object")
+        origin = hands_now[:, list(phase.hands or (0, 1))].mean(axis=1)  # (T, 3) the holding hands' frame origin
         if i > 0:
             start_pos, yaw0 = obj_pos[cursor - 1].copy(), float(obj_yaw[cursor - 1])  # where the last phase left it
-        elif phase.mode == "object":  # the object waits where ContactDM has it when the grasp begins
+        elif phase.mode in ("object", "foot"):  # the object waits where ContactDM has it when the grasp begins
             start_pos, yaw0 = net_path[s].copy(), float(net_yaw[s])
         else:  # ... or where the hands will find it, on the floor, square to the body
             quarter = np.pi / 2
@@ -488,7 +508,7 @@ def _finish_once(seq: HOISequence, mesh, config: FinishingConfig, modes: dict[in
         obj_pos[cursor:s] = start_pos
         obj_yaw[cursor:s] = yaw0
 
-        if phase.mode == "object":  # ContactDM's motion of the object, from where this phase finds it
+        if phase.mode in ("object", "foot"):  # ContactDM's motion of the object, from where this phase finds it
             follow = start_pos + (net_path[s:e] - net_path[s])
             yaw_t = yaw0 + (net_yaw[s:e] - net_yaw[s])
         else:  # rigid with the hands' frame (origin + heading), from the grasp at s
@@ -496,7 +516,7 @@ def _finish_once(seq: HOISequence, mesh, config: FinishingConfig, modes: dict[in
             follow = origin[s:e] + np.einsum("tij,j->ti", _rz(heading[s:e]), rel)
             yaw_t = yaw0 + (heading[s:e] - heading[s])
         rise = net_path[s:e, 2].max() - net_path[s, 2]
-        phase.lifts = bool(rise >= config.lift_min_rise)
+        phase.lifts = bool(rise >= config.lift_min_rise) and phase.mode != "foot"  # a kicked object slides
         if phase.lifts:
             z = follow[:, 2]
             if e < T:  # it is put down again: end on the floor, correction spread over the phase
@@ -523,6 +543,8 @@ def _finish_once(seq: HOISequence, mesh, config: FinishingConfig, modes: dict[in
     obj_yaw = np.where(held, M.gaussian_smooth(obj_yaw, config.path_smoothing_frames), obj_yaw)
 
     for phase, start_pos in zip(phases, starts):
+        if not phase.hands:  # a foot drives it: the feet keep their own motion
+            continue
         s, e = phase.start, phase.stop
         hands = list(phase.hands)
         origin = hands_now[:, hands].mean(axis=1)
