@@ -6,6 +6,7 @@ import torch
 
 from genhoi_core import skeleton
 from genhoi_core.data.generator import generate_sequence
+from genhoi_core.data.types import TRAINING_INTERACTIONS
 from genhoi_core.models.anchornet import AnchorNetConfig
 from genhoi_core.pipeline import DEFAULT_WEIGHTS_DIR, GenHOIPipeline, SamplerOptions
 from genhoi_core.training.checkpoint import load_model
@@ -30,18 +31,17 @@ def test_default_pipeline_generates_a_valid_sequence(pipeline):
                                DEFAULT_WEIGHTS_DIR.parent / "assets" / "objects" / "box.obj",
                                seed=0, sampler=SamplerOptions(steps=10))
     seq = result.sequence
-    assert seq.num_frames == 120 and result.motion_source == "prior"
-    # A trained prior stands on the floor: the lowest toe stays near the floor on average.
+    assert seq.num_frames == 120 and result.motion_source == "retrieval"  # the typed library is the default
+    assert seq.metadata["retrieval"]["retrieved_interaction"] == "lift_put_down"
+    # The body stands on the floor: the lowest toe stays near the floor on average.
     toes = seq.joints[:, [skeleton.LEFT_FOOT, skeleton.RIGHT_FOOT], 2].min(axis=1)
     assert abs(float(np.median(toes))) < 0.15
 
 
 def test_anchornet_beats_the_mean_hand_baseline_on_unseen_objects(pipeline):
     errors_net, errors_hand = [], []
-    # The shipped AnchorNet was trained on the first six interaction types only (issue 14's new
-    # types -- kick, overhead, one-hand carries... -- are not learned yet), so it is judged on those.
-    trained_on = ("lift_put_down", "lift_carry", "push", "pull", "pick_place", "rotate")
-    for seed, interaction in enumerate(trained_on):
+    # The shipped AnchorNet was fine-tuned on the ten types the generator draws (docs/training.md).
+    for seed, interaction in enumerate(TRAINING_INTERACTIONS):
         gt = generate_sequence(seed, split="unseen", interaction=interaction)
         keyframes = np.array([20, 40, 60, 80, 100])
         mesh, _ = gt.object_mesh.canonicalised()
@@ -61,10 +61,15 @@ def test_anchornet_beats_the_mean_hand_baseline_on_unseen_objects(pipeline):
 
 def test_motion_library_retrieves_by_text(pipeline):
     library = pipeline.motion_library
-    assert library is not None and len(library) == 150
+    assert library is not None and len(library) == 400
+    assert set(library.interactions) == set(TRAINING_INTERACTIONS)
     for query, word in (("push the table forward", "push"), ("pick up the ball with your right hand", "pick")):
         index, matched, score = library.nearest(pipeline.text_encoder.encode([query])[0])
         assert word in matched.lower() and score > 0.5
+    # Typed retrieval: four different motions of the asked type, the best size match first.
+    box = np.array([0.4, 0.4, 0.4])
+    ranked = library.ranked(pipeline.text_encoder.encode(["kick the box"])[0], interaction="kick", size=box)
+    assert len(ranked) >= 4 and all(library.interactions[i] == "kick" for i, _, _ in ranked)
     result = pipeline.generate("drag the chair backwards", DEFAULT_WEIGHTS_DIR.parent / "assets" / "objects" / "box.obj",
                                motion_source="retrieval", seed=0, sampler=SamplerOptions(steps=5))
     assert result.motion_source == "retrieval" and result.sequence.num_frames == 120
