@@ -190,3 +190,23 @@ def test_a_kicked_object_slides_with_the_foot_instead_of_resting():
     assert text_compliance(out, interaction="kick").passed
     assert np.abs(out.object_pos - truth.object_pos).max() < 0.03  # metres
     assert not (out.contacts[:, :2] > 0.5).any()  # no hand is labelled on it
+
+
+def test_a_two_hand_turn_follows_the_line_between_the_hands():
+    """ContactDM under-turns the object (its heading follows stage 1's keyframe orientations); held in
+    two hands, the object turns as the line between the hands turns."""
+    from genhoi_core.metrics.compliance import _yaw_change_deg
+
+    truth = generate_sequence(5, interaction="rotate", split="seen")
+    yaw = np.arctan2(truth.object_rot[:, 1, 0], truth.object_rot[:, 0, 0])
+    lag = np.unwrap(yaw - yaw[0]) * -0.6  # keep 40 % of the turn
+    c, s = np.cos(lag), np.sin(lag)
+    spin = np.zeros((truth.num_frames, 3, 3))
+    spin[:, 0, 0], spin[:, 0, 1], spin[:, 1, 0], spin[:, 1, 1], spin[:, 2, 2] = c, -s, s, c, 1.0
+    under = HOISequence.from_local_rotations(
+        root_pos=truth.root_pos, local_rot=rotations.rot6d_to_matrix(truth.local_rot6d.astype(np.float64)),
+        object_pos=truth.object_pos, object_rot=spin @ truth.object_rot, contacts=truth.contacts,
+        rest_offsets=truth.rest_offsets, fps=truth.fps, text=truth.text, object_mesh=truth.object_mesh)
+    assert _yaw_change_deg(under).max() < 0.5 * _yaw_change_deg(truth).max()
+    out = finish(under)
+    assert abs(_yaw_change_deg(out).max() - _yaw_change_deg(truth).max()) < 5.0  # degrees

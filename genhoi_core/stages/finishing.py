@@ -55,6 +55,7 @@ _CLEARANCE = 0.01  # m; a body part found inside the object is moved this far pa
 _CLEARANCE_ITERATIONS = 4  # body shifts + arm re-solves (each shift also moves the arms)
 _AXIS_SAMPLES = 7  # points along each capsule axis probed against the object's SDF
 _MAX_REFINISH = 4  # finishing passes: each moves unreachable phases to the hands' path, then drops them
+_MIN_HAND_SPAN = 0.1  # m; two holding hands at least this far apart define the object's turn
 _PATH_MEDIAN_FRAMES = 5  # frames; window of the running median over ContactDM's object path
 _MIN_ELBOW_SWIVEL = 0.02  # m; an elbow this far off the shoulder-wrist line keeps its own bend direction
 _ARM_DEPTH_OK = 0.01  # m; a grasp whose arm capsules go no deeper than this into the object is kept as it is
@@ -511,6 +512,12 @@ def _finish_once(seq: HOISequence, mesh, config: FinishingConfig, modes: dict[in
         if phase.mode in ("object", "foot"):  # ContactDM's motion of the object, from where this phase finds it
             follow = start_pos + (net_path[s:e] - net_path[s])
             yaw_t = yaw0 + (net_yaw[s:e] - net_yaw[s])
+            span = hands_now[s:e, 0, :2] - hands_now[s:e, 1, :2]
+            if len(phase.hands) == 2 and np.linalg.norm(span, axis=1).min() > _MIN_HAND_SPAN:
+                # Held in two hands, it turns as the line between them turns: ContactDM's own object
+                # heading follows stage 1's keyframe orientations, which are its weakest output.
+                turn = _running_median(np.unwrap(np.arctan2(span[:, 1], span[:, 0])))
+                yaw_t = yaw0 + (turn - turn[0])
         else:  # rigid with the hands' frame (origin + heading), from the grasp at s
             rel = _rz(-heading[s]) @ (start_pos - origin[s])
             follow = origin[s:e] + np.einsum("tij,j->ti", _rz(heading[s:e]), rel)
