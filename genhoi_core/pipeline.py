@@ -232,8 +232,8 @@ class GenHOIPipeline:
         sequence.metadata.update({
             "seed": int(seed), "sampler": sampler.name, "sampler_steps": sampler.steps if sampler.name == "ddim" else 1000,
             "guidance": sampler.guidance.enabled, "keyframes": all_keyframes, "motion_source": source,
-            "windows": [int(s) for s in self._window_starts(num_frames)], "finishing": finishing and
-            sequence.metadata.get("finishing", {}), "candidates": [c.to_dict() for c in results],
+            "windows": [int(s) for s in self._window_starts(num_frames)], "finishing":
+            sequence.metadata.get("finishing") if finishing else None, "candidates": [c.to_dict() for c in results],
         })
         retrieved = {k: v for k, v in motions[best.index].metadata.items() if k.startswith(("retrieved_", "retrieval_",
                                                                                             "library_"))}

@@ -75,3 +75,13 @@ def test_cross_dataset_objects_are_rescaled(name):
     assert np.allclose(obj.mesh.centroid(), 0.0, atol=1e-6)
     pts, nrm = obj.candidates()
     assert len(pts) > 50 and np.allclose(np.linalg.norm(nrm, axis=1), 1.0)
+
+
+def test_a_pybullet_file_without_a_usable_mesh_is_skipped_by_the_sampler(monkeypatch):
+    from genhoi_core.data import objects as O
+
+    with pytest.raises(O.UnusableObjectError, match="168"):
+        O.cross_dataset_object("pb_random_168")  # loads as an empty mesh
+    names = iter(["pb_random_168", "pb_random_001"])
+    monkeypatch.setattr(O, "sample_object_name", lambda split, rng: next(names))
+    assert O.sample_object("cross_dataset", 0).name == "pb_random_001"

@@ -33,6 +33,11 @@ import numpy as np
 
 from genhoi_core.errors import GenHOIError
 
+
+class UnusableObjectError(GenHOIError):
+    """A library object whose mesh file cannot be used (no faces)."""
+
+
 SEEN_CATEGORIES = ("box", "cylinder", "pole", "chair", "table", "ball", "tray")
 UNSEEN_CATEGORIES = ("suitcase", "stool", "trashcan", "lamp")
 CROSS_DATASET_NAMED = {  # name -> (path under pybullet_data, urdf or obj, nouns)
@@ -563,8 +568,9 @@ def _load_urdf_mesh(urdf_path: str):
         tf[:3, 3] = xyz
         m.apply_transform(tf)
         pieces.append(m)
-    if not pieces:
-        raise GenHOIError(f"{urdf_path} has no mesh visuals")
+    pieces = [m for m in pieces if len(m.faces)]
+    if not pieces:  # random_urdfs/168 loads as an empty mesh
+        raise UnusableObjectError(f"{urdf_path} has no mesh visuals with faces")
     return trimesh.util.concatenate(pieces)
 
 
@@ -689,7 +695,10 @@ def sample_object(split: str, rng, *, interaction: str | None = None) -> Library
     if split not in SPLITS:
         raise GenHOIError(f"unknown split {split!r}; valid splits are {', '.join(SPLITS)}")
     for _ in range(200):
-        obj = get_object(sample_object_name(split, rng))
+        try:
+            obj = get_object(sample_object_name(split, rng))
+        except UnusableObjectError:  # a pybullet_data file without a usable mesh: draw again
+            continue
         if interaction is None or interaction in obj.interactions:
             return obj
     raise GenHOIError(f"no object in split {split!r} supports interaction {interaction!r}")
