@@ -1,11 +1,12 @@
 """Compare two weights directories on default ``generate`` given the ground-truth motion.
 
-    .venv/bin/python scripts/compare_weights.py --weights DIR_A DIR_B --data-dir eval/data --count 24
+    .venv/bin/python scripts/compare_weights.py --weights DIR_A DIR_B --data-dir eval/data --count 24 \
+        [--candidates 4] [--splits unseen,cross_dataset]
 
-For the first ``--count`` sequences of the unseen and cross-dataset test splits
-(built into ``--data-dir`` by ``genhoi eval`` if absent: seeds 2 and 3), runs
+For the first ``--count`` sequences of each test split (built into ``--data-dir``
+as ``genhoi eval`` builds them if absent: seeds 1, 2, 3), runs
 ``GenHOIPipeline.generate`` with the sequence's text, object and human motion
-(best of 4, finishing, DDIM-10 + guidance, seed = index) and prints T_obj,
+(best of ``--candidates``, finishing, DDIM-10 + guidance, seed = index) and prints T_obj,
 MPJPE, contact F1, the MuJoCo verdict and whether the result passes the text
 rule of the sequence's interaction type, per weights directory ("shipped" is
 genhoi_core/weights). This is what decided which fine-tuned checkpoints were
@@ -21,7 +22,7 @@ from pathlib import Path
 import numpy as np
 
 
-def evaluate(weights: str, data_dir: Path, count: int) -> dict:
+def evaluate(weights: str, data_dir: Path, count: int, candidates: int, splits: list[str]) -> dict:
     from genhoi_core.data.store import HOIStore
     from genhoi_core.evaluation.generation import sampler_options
     from genhoi_core.evaluation.tables import TEST_SPLITS, ensure_split
@@ -31,12 +32,13 @@ def evaluate(weights: str, data_dir: Path, count: int) -> dict:
 
     pipeline = GenHOIPipeline.from_pretrained(None if weights == "shipped" else weights)
     out = {}
-    for split in (s for s in TEST_SPLITS if s.name in ("unseen", "cross_dataset")):
+    for split in (s for s in TEST_SPLITS if s.name in splits):
         store = HOIStore(ensure_split(data_dir, split, max(count, 2)))
         rows = []
         for i in range(count):
             truth, kind = store.sequence(i), store.records[i].interaction
-            result = pipeline.generate(truth.text, truth.object_mesh, motion=truth, seed=i, sampler=sampler_options(10))
+            result = pipeline.generate(truth.text, truth.object_mesh, motion=truth, seed=i, sampler=sampler_options(10),
+                                       candidates=candidates)
             m = evaluate_sequence(result.sequence, truth)
             rows.append({"kind": kind, "t_obj_cm": m["t_obj_cm"], "mpjpe_cm": m["mpjpe_cm"], "f1": m["contact_f1"],
                          "plausible": bool(result.report.plausible),
@@ -50,9 +52,12 @@ def main(argv=None) -> int:
     parser.add_argument("--weights", nargs="+", required=True, metavar="DIR", help='weights dirs ("shipped" allowed)')
     parser.add_argument("--data-dir", required=True, metavar="DIR", help="test splits (built there if absent)")
     parser.add_argument("--count", type=int, default=24, help="sequences per split (default 24)")
+    parser.add_argument("--candidates", type=int, default=4, help="best-of-N (default 4)")
+    parser.add_argument("--splits", default="unseen,cross_dataset", help="comma-separated test splits")
     args = parser.parse_args(argv)
+    splits = [s.strip() for s in args.splits.split(",") if s.strip()]
     for weights in args.weights:
-        for split, rows in evaluate(weights, Path(args.data_dir), args.count).items():
+        for split, rows in evaluate(weights, Path(args.data_dir), args.count, args.candidates, splits).items():
             mean = {k: np.mean([r[k] for r in rows]) for k in ("t_obj_cm", "mpjpe_cm", "f1", "plausible", "follows")}
             by_kind = collections.defaultdict(list)
             for r in rows:

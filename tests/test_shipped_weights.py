@@ -40,8 +40,10 @@ def test_default_pipeline_generates_a_valid_sequence(pipeline):
 
 def test_anchornet_beats_the_mean_hand_baseline_on_unseen_objects(pipeline):
     errors_net, errors_hand = [], []
-    # The shipped AnchorNet was fine-tuned on the ten types the generator draws (docs/training.md).
-    for seed, interaction in enumerate(TRAINING_INTERACTIONS):
+    # The shipped AnchorNet was trained on the first six interaction types only (its fine-tuned
+    # successor was worse end to end, docs/training.md), so it is judged on those.
+    trained_on = ("lift_put_down", "lift_carry", "push", "pull", "pick_place", "rotate")
+    for seed, interaction in enumerate(trained_on):
         gt = generate_sequence(seed, split="unseen", interaction=interaction)
         keyframes = np.array([20, 40, 60, 80, 100])
         mesh, _ = gt.object_mesh.canonicalised()
