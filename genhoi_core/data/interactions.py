@@ -481,6 +481,23 @@ def _grasp_z(b: ScriptBuilder, grasps, t):
     return max(float((b.obj_rot[t] @ g.hand_local + b.obj_pos[t])[2]) for g in grasps if g is not None)
 
 
+def carry_approach(b: ScriptBuilder, rng, T: int, *, walk_percent: int):
+    """The start of a two-hand carry (lift_carry, place_at_height): stand off the object, maybe walk
+    in (within ``walk_percent`` of a 120-frame clip), reach, and take the object's two-hand grasp.
+
+    Returns ``(c0, grasps, reach)``: the grasp frame, the two grasps and the reach's length (frames).
+    """
+    style = b.obj.grasp.two_hand
+    b.setup(gap_range=(0.18, 0.3) if style == "side" else (0.22, 0.34),
+            lateral_max=0.4 if style == "side" else 1.0, long_lateral=style == "top")
+    reach = int(rng.integers(*REACH_FRAMES))
+    t_arrive = b.walk_in(max_frames=_frames(T, walk_percent), prob=0.3, max_dist=0.8)
+    c0 = t_arrive + reach + int(rng.integers(0, 4))
+    grasps = b.two_hand_grasp(c0, style, b.obj.grasp.two_hand_band)
+    b._max_grasp_z = _grasp_z(b, grasps, c0)
+    return c0, grasps, reach
+
+
 # --- execution ---------------------------------------------------------------------------------
 
 def capsule_axis_points(limbs: M.Limbs, pose: M.PoseResult, frames, samples: int = 5):

@@ -4,23 +4,16 @@ from __future__ import annotations
 
 import numpy as np
 
-from genhoi_core.data.interactions import (arc_path, floor_pose, _frames, _grasp_z,
-                                           PlanError, REACH_FRAMES, Script, ScriptBuilder, TALL_OBJECT)
+from genhoi_core.data.interactions import (arc_path, carry_approach, floor_pose, PlanError, Script, ScriptBuilder,
+                                           TALL_OBJECT)
 from genhoi_core.data.types.base import InteractionType, liftable, turn_word
 from genhoi_core.metrics import compliance as C
 
 
 def script(obj, limbs, rng, T) -> Script:
     b = ScriptBuilder(obj, limbs, rng, T)
-    spec = obj.grasp
-    style = spec.two_hand
-    b.setup(gap_range=(0.18, 0.3) if style == "side" else (0.22, 0.34),
-            lateral_max=0.4 if style == "side" else 1.0, long_lateral=style == "top")
-    reach = int(rng.integers(*REACH_FRAMES))
-    t_arrive = b.walk_in(max_frames=_frames(T, 22), prob=0.3, max_dist=0.8)
-    c0 = t_arrive + reach + int(rng.integers(0, 4))
-    grasps = b.two_hand_grasp(c0, style, spec.two_hand_band)
-    b._max_grasp_z = _grasp_z(b, grasps, c0)
+    style = obj.grasp.two_hand
+    c0, grasps, reach = carry_approach(b, rng, T, walk_percent=22)
     lift_n = int(rng.integers(16, 24))
     t_up, t_top = c0 + 2, c0 + 2 + lift_n
     tall = obj.extent[2] > TALL_OBJECT

@@ -11,8 +11,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from genhoi_core.data.interactions import (_frames, _grasp_z, arc_path, PlanError, REACH_FRAMES, Script,
-                                           ScriptBuilder, TALL_OBJECT)
+from genhoi_core.data.interactions import (arc_path, carry_approach, PlanError, Script, ScriptBuilder,
+                                           TALL_OBJECT)
 from genhoi_core.data.types.base import InteractionType, liftable
 from genhoi_core.metrics import compliance as C
 
@@ -24,15 +24,8 @@ _MIN_RAISED = 0.2  # m; the compliance rule: the object ends at rest at least th
 
 def script(obj, limbs, rng, T) -> Script:
     b = ScriptBuilder(obj, limbs, rng, T)
-    spec = obj.grasp
-    style = spec.two_hand
-    b.setup(gap_range=(0.18, 0.3) if style == "side" else (0.22, 0.34),
-            lateral_max=0.4 if style == "side" else 1.0, long_lateral=style == "top")
-    reach = int(rng.integers(*REACH_FRAMES))
-    t_arrive = b.walk_in(max_frames=_frames(T, 20), prob=0.3, max_dist=0.8)
-    c0 = t_arrive + reach + int(rng.integers(0, 4))
-    grasps = b.two_hand_grasp(c0, style, spec.two_hand_band)
-    b._max_grasp_z = _grasp_z(b, grasps, c0)
+    style = obj.grasp.two_hand
+    c0, grasps, reach = carry_approach(b, rng, T, walk_percent=20)
     top_z = float(rng.uniform(*_SUPPORT_HEIGHT))
     rest_z = float(b.pos0[2])  # centre height above the lowest point when resting
     lift_n = int(rng.integers(16, 22))
