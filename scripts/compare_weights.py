@@ -7,7 +7,7 @@ For the first ``--count`` sequences of each test split (built into ``--data-dir`
 as ``genhoi eval`` builds them if absent: seeds 1, 2, 3), runs
 ``GenHOIPipeline.generate`` with the sequence's text, object and human motion
 (best of ``--candidates``, finishing, DDIM-10 + guidance, seed = index) and prints T_obj,
-MPJPE, contact F1, the MuJoCo verdict and whether the result passes the text
+MPJPE, T_root, contact F1, the MuJoCo verdict and whether the result passes the text
 rule of the sequence's interaction type, per weights directory ("shipped" is
 genhoi_core/weights). This is what decided which fine-tuned checkpoints were
 shipped (docs/training.md).
@@ -40,7 +40,8 @@ def evaluate(weights: str, data_dir: Path, count: int, candidates: int, splits: 
             result = pipeline.generate(truth.text, truth.object_mesh, motion=truth, seed=i, sampler=sampler_options(10),
                                        candidates=candidates)
             m = evaluate_sequence(result.sequence, truth)
-            rows.append({"kind": kind, "t_obj_cm": m["t_obj_cm"], "mpjpe_cm": m["mpjpe_cm"], "f1": m["contact_f1"],
+            rows.append({"kind": kind, "t_obj_cm": m["t_obj_cm"], "mpjpe_cm": m["mpjpe_cm"], "t_root_cm": m["t_root_cm"],
+                         "f1": m["contact_f1"],
                          "plausible": bool(result.report.plausible),
                          "follows": bool(text_compliance(result.sequence, interaction=kind).passed)})
         out[split.name] = rows
@@ -58,11 +59,13 @@ def main(argv=None) -> int:
     splits = [s.strip() for s in args.splits.split(",") if s.strip()]
     for weights in args.weights:
         for split, rows in evaluate(weights, Path(args.data_dir), args.count, args.candidates, splits).items():
-            mean = {k: np.mean([r[k] for r in rows]) for k in ("t_obj_cm", "mpjpe_cm", "f1", "plausible", "follows")}
+            mean = {k: np.mean([r[k] for r in rows])
+                    for k in ("t_obj_cm", "mpjpe_cm", "t_root_cm", "f1", "plausible", "follows")}
             by_kind = collections.defaultdict(list)
             for r in rows:
                 by_kind[r["kind"]].append(r["follows"])
             print(f"{weights} {split}: T_obj {mean['t_obj_cm']:.1f} cm, MPJPE {mean['mpjpe_cm']:.2f} cm, "
+                  f"T_root {mean['t_root_cm']:.1f} cm, "
                   f"contact F1 {mean['f1']:.3f}, plausible {mean['plausible']:.0%}, follows the text "
                   f"{mean['follows']:.0%} ({', '.join(f'{k} {sum(v)}/{len(v)}' for k, v in sorted(by_kind.items()))})",
                   flush=True)
