@@ -40,8 +40,8 @@ def evaluate(weights: str, data_dir: Path, count: int, candidates: int, splits: 
             result = pipeline.generate(truth.text, truth.object_mesh, motion=truth, seed=i, sampler=sampler_options(10),
                                        candidates=candidates)
             m = evaluate_sequence(result.sequence, truth)
-            rows.append({"kind": kind, "t_obj_cm": m["t_obj_cm"], "mpjpe_cm": m["mpjpe_cm"], "t_root_cm": m["t_root_cm"],
-                         "f1": m["contact_f1"],
+            rows.append({"kind": kind, "t_obj_cm": m["t_obj_cm"], "mpjpe_cm": m["mpjpe_cm"],
+                         "t_root_cm": m["t_root_cm"], "f1": m["contact_f1"],
                          "plausible": bool(result.report.plausible),
                          "follows": bool(text_compliance(result.sequence, interaction=kind).passed)})
         out[split.name] = rows
