@@ -170,6 +170,18 @@ def slerp_matrix(rot_a, rot_b, weight):
     return rot_a @ axis_angle_to_matrix(rel * weight[..., None])
 
 
+def nearest_rotation(matrix: np.ndarray) -> np.ndarray:
+    """(..., 3, 3) -> the nearest proper rotations (Frobenius norm; SVD polar factor with det +1).
+
+    Used to average rotations (project the mean matrix) and to re-orthonormalise drifted ones.
+    """
+    u, _, vt = np.linalg.svd(np.asarray(matrix, np.float64))
+    flip = np.where(np.linalg.det(u @ vt) < 0.0, -1.0, 1.0)
+    u = u.copy()
+    u[..., :, 2] *= flip[..., None]
+    return u @ vt
+
+
 _AXES = np.eye(3)
 _GIMBAL_EPS = 1e-9  # |cos(ry)| below this counts as gimbal lock
 

@@ -78,3 +78,18 @@ def test_bad_shapes_are_named():
         rotations.rot6d_to_matrix(np.zeros((2, 5)))
     with pytest.raises(ValueError, match=r"x, y, z, w"):
         rotations.quat_xyzw_to_matrix(np.zeros((2, 3)))
+
+
+def test_nearest_rotation_projects_onto_so3_and_keeps_rotations():
+    rng = np.random.default_rng(3)
+    rot = rotations.axis_angle_to_matrix(rng.normal(0.0, 1.0, (6, 3)))
+    np.testing.assert_allclose(rotations.nearest_rotation(rot), rot, atol=1e-12)
+    noisy = rotations.nearest_rotation(rot + rng.normal(0.0, 0.05, rot.shape))
+    np.testing.assert_allclose(noisy @ np.swapaxes(noisy, -1, -2), np.broadcast_to(np.eye(3), rot.shape), atol=1e-12)
+    np.testing.assert_allclose(np.linalg.det(noisy), 1.0, atol=1e-12)
+    assert np.degrees(rotations.rotation_angle(noisy, rot)).max() < 10.0
+    # A mean of two rotations 90 degrees apart is the one halfway (45 degrees from each); a reflection gives det +1.
+    quarter = rotations.axis_angle_to_matrix(np.array([0.0, 0.0, np.pi / 2]))
+    half = rotations.nearest_rotation((np.eye(3) + quarter) / 2.0)
+    assert np.degrees(rotations.rotation_angle(half, np.eye(3))) == pytest.approx(45.0)
+    assert np.linalg.det(rotations.nearest_rotation(np.diag([1.0, 1.0, -1.0]))) == pytest.approx(1.0)

@@ -210,3 +210,54 @@ def test_a_two_hand_turn_follows_the_line_between_the_hands():
     assert _yaw_change_deg(under).max() < 0.5 * _yaw_change_deg(truth).max()
     out = finish(under)
     assert abs(_yaw_change_deg(out).max() - _yaw_change_deg(truth).max()) < 5.0  # degrees
+
+
+def _held_frames(out) -> np.ndarray:
+    return np.concatenate([np.arange(p["start"], p["stop"]) for p in out.metadata["finishing"]["phases"]])
+
+
+def test_a_held_object_takes_the_middle_of_contactdms_object_path_and_the_hands_path():
+    """ContactDM's object path and its hands are two estimates of one motion; while held, the object
+    goes halfway (``hand_path_weight``) between them, so neither error is passed on whole."""
+    truth = generate_sequence(2, interaction="push", split="seen")
+    phase = finish(truth).metadata["finishing"]["phases"][0]
+    s, e = phase["start"], phase["stop"]
+    drift = np.zeros((truth.num_frames, 3))  # the object path runs 10 cm sideways from the hands
+    drift[s:, 1] = 0.10 * np.clip((np.arange(s, truth.num_frames) - s) / (e - s), 0.0, 1.0)
+    drifting = HOISequence.from_local_rotations(
+        root_pos=truth.root_pos, local_rot=rotations.rot6d_to_matrix(truth.local_rot6d.astype(np.float64)),
+        object_pos=truth.object_pos + drift, object_rot=truth.object_rot, contacts=truth.contacts,
+        rest_offsets=truth.rest_offsets, fps=truth.fps, text=truth.text, object_mesh=truth.object_mesh)
+    for weight, kept in ((0.5, 0.05), (0.0, 0.10)):
+        out = finish(drifting, config=FinishingConfig(hand_path_weight=weight))
+        assert out.metadata["finishing"]["phases"][0]["mode"] == "object"
+        moved = out.object_pos[e - 1, 1] - out.object_pos[s, 1]
+        truth_moved = truth.object_pos[e - 1, 1] - truth.object_pos[s, 1]
+        assert abs((moved - truth_moved) - kept) < 0.015  # metres
+
+
+def test_the_grasp_keeps_contactdms_own_wrist_rotation():
+    """The hands are put on the surface where ContactDM had them, turned as ContactDM turned them (their
+    mean in the object frame, fixed over the phase): a hand spun 25 degrees in the surface plane stays so."""
+    from genhoi_core.data import motion as M
+
+    truth = generate_sequence(3, interaction="lift_carry", split="seen")
+    local = rotations.rot6d_to_matrix(truth.local_rot6d.astype(np.float64))
+    palm = M.Limbs.from_offsets(np.asarray(truth.rest_offsets, np.float64)).palm
+    for side, wrist in enumerate((20, 21)):
+        local[:, wrist] = local[:, wrist] @ rotations.axis_angle_to_matrix(palm[side] * np.radians(25.0))
+    spun = HOISequence.from_local_rotations(
+        root_pos=truth.root_pos, local_rot=local, object_pos=truth.object_pos, object_rot=truth.object_rot,
+        contacts=truth.contacts, rest_offsets=truth.rest_offsets, fps=truth.fps, text=truth.text,
+        object_mesh=truth.object_mesh)
+    out = finish(spun)
+    held = _held_frames(out)
+
+    def wrists(seq):
+        g = rotations.rot6d_to_matrix(seq.local_rot6d.astype(np.float64))
+        for j in range(1, 22):
+            g[:, j] = g[:, skeleton.PARENTS[j]] @ g[:, j]
+        return g[held][:, [20, 21]]
+
+    angle = np.degrees(rotations.rotation_angle(wrists(out), wrists(spun)))
+    assert np.median(angle) < 6.0  # degrees; a palm squared to the surface from scratch is ~25 off

@@ -196,11 +196,9 @@ def _slerp(rot, i0, i1, w):
 
 def _nearest_rotation(rot: np.ndarray, what: str) -> np.ndarray:
     """Project (T, 3, 3) near-rotations onto SO(3) (SVD); refuse reflections."""
-    u, _, vt = np.linalg.svd(rot)
-    out = u @ vt
-    if (np.linalg.det(out) < 0).any():
+    if (np.linalg.det(rot) < 0).any():
         raise FileFormatError(f"{what} contains reflections (det < 0), not rotations")
-    return out
+    return rotations.nearest_rotation(rot)
 
 
 def _canonicalize(root_pos, local_rot, points=(), rots=()):

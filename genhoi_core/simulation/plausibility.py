@@ -280,8 +280,7 @@ def _object_trajectory(seq):
     pos = np.asarray(seq.object_pos, np.float64)
     rot = np.asarray(seq.object_rot, np.float64)
     # Re-orthonormalise (the sequence tolerates 1e-2) before converting to quaternions.
-    u, _, vt = np.linalg.svd(rot)
-    rot = u @ vt
+    rot = rotations.nearest_rotation(rot)
     quat = np.ascontiguousarray(rotations.quat_xyzw_to_wxyz(rotations.matrix_to_quat_xyzw(rot)))
     return pos, rot, quat
 

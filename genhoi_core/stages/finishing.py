@@ -82,6 +82,8 @@ class FinishingConfig:
     foot_reach: float = 0.08  # m; a foot joint this close to the object's surface touches it (joints sit inside the foot)
     foot_push_speed: float = 0.004  # m per frame; ContactDM moving the object this fast while a foot touches it: a kick
     min_foot_frames: int = 4  # shorter foot-driven runs are noise
+    # A held object's path: this fraction from where the holding hands carry it, the rest ContactDM's object path.
+    hand_path_weight: float = 0.5
 
     def __post_init__(self):
         for name in ("min_phase_frames", "max_gap_frames", "reach_frames"):
@@ -360,14 +362,16 @@ def solve_arms(limbs: M.Limbs, joints: np.ndarray, global_rot: np.ndarray, root:
     return _to_local(G), M.fk_numpy(root, G, o), G
 
 
-def _arm_targets(limbs, joints, s, e, T, hands, grasp_local, normal_local, obj_pos, obj_yaw, tilt, config):
+def _arm_targets(limbs, joints, s, e, T, hands, grasp_local, normal_local, obj_pos, obj_yaw, tilt, config,
+                 grip_local=None):
     """Hand-joint targets, wrist rotations and blend weights of one phase's grasp.
 
     Returns (frames (n,), targets (n, H, 3), rotations (n, H, 3, 3), weights (n,)):
     weight 1 inside [s, e), easing in over ``reach_frames`` before and out after,
     while the hand comes in along the surface normal from ``approach_offset``.
     The wrist rotation is fixed in the object frame (fingers along the arm at
-    the grasp, palm on the surface), so the grasp is rigid in six degrees of freedom.
+    the grasp, palm on the surface), or ``grip_local`` (H, 3, 3) when given, so the grasp is
+    rigid in six degrees of freedom.
     """
     reach = max(config.reach_frames, 1)
     idx = np.arange(max(0, s - config.reach_frames), min(T, e + config.reach_frames))
@@ -384,6 +388,9 @@ def _arm_targets(limbs, joints, s, e, T, hands, grasp_local, normal_local, obj_p
         n_world = rot_c @ normal_local[j]
         away = config.approach_offset * (1.0 - w)
         targets.append(g_world + n_world * (config.palm_offset + away)[:, None])
+        if grip_local is not None:
+            rots.append(np.einsum("tij,jk->tik", rot_c, grip_local[j]))
+            continue
         n_s = rot_s @ normal_local[j]
         arm = M.normalize(obj_pos[s] + rot_s @ grasp_local[j] - joints[s, _SHOULDERS[k]])
         finger = M.normalize(arm - (arm @ n_s) * n_s)
@@ -518,6 +525,12 @@ def _finish_once(seq: HOISequence, mesh, config: FinishingConfig, modes: dict[in
                 # heading follows stage 1's keyframe orientations, which are its weakest output.
                 turn = _running_median(np.unwrap(np.arctan2(span[:, 1], span[:, 0])))
                 yaw_t = yaw0 + (turn - turn[0])
+            if phase.hands and config.hand_path_weight > 0.0:
+                # Where the holding hands would carry the object, grasp fixed in the object frame from s:
+                # ContactDM's hands and its object path are two estimates of one motion, fused here.
+                turn_t = _rz(yaw_t - yaw_t[0])
+                carried = origin[s:e] + np.einsum("tij,j->ti", turn_t, start_pos - origin[s])
+                follow = follow + config.hand_path_weight * (_running_median(carried) - follow)
         else:  # rigid with the hands' frame (origin + heading), from the grasp at s
             rel = _rz(-heading[s]) @ (start_pos - origin[s])
             follow = origin[s:e] + np.einsum("tij,j->ti", _rz(heading[s:e]), rel)
@@ -566,15 +579,21 @@ def _finish_once(seq: HOISequence, mesh, config: FinishingConfig, modes: dict[in
         dirs_local = dirs_world @ obj_rot_s  # world -> object frame (R^T d)
         up_local = obj_rot_s.T @ np.array([0.0, 0.0, 1.0])
         grasps = []
-        if phase.mode == "object":  # first where ContactDM put the hands
-            grasps.append(nearest_grasps(tmesh, sdf, (hands_now[s, hands] - obj_pos[s]) @ obj_rot_s))
+        if phase.mode == "object":
+            # First where ContactDM put the hands at s, with ContactDM's own wrist rotations (their mean over
+            # the phase in the object frame); then the same points with the palm square to the surface.
+            phase_rot = np.einsum("tij,jk->tik", _rz(obj_yaw[s:e]), rest.tilt)
+            nearest = nearest_grasps(tmesh, sdf, (hands_now[s, hands] - obj_pos[s]) @ obj_rot_s)
+            wrist_local = np.einsum("tji,thjk->thik", phase_rot, global_rot[s:e][:, [_WRISTS[k] for k in hands]])
+            grasps.append((*nearest, rotations.nearest_rotation(wrist_local.mean(axis=0))))
+            grasps.append((*nearest, None))
         for fraction in config.grasp_height_fractions:
             height = (fraction - 0.5) * 2.0 * rest.half_height  # above the origin, world up
-            grasps.append(grasp_points(tmesh, dirs_local, up_local * height))
+            grasps.append((*grasp_points(tmesh, dirs_local, up_local * height), None))
         best = None
-        for grasp_local, normal_local in grasps:  # the first that keeps the arms out, else the shallowest
+        for grasp_local, normal_local, grip_local in grasps:  # the first that keeps the arms out, else the shallowest
             targets = _arm_targets(limbs, joints, s, e, T, hands, grasp_local, normal_local, obj_pos, obj_yaw,
-                                   rest.tilt, config)
+                                   rest.tilt, config, grip_local)
             depth = _arm_depth(sdf, limbs, joints, global_rot, root, local_rot, offsets, hand_target, hand_rot,
                                weight, targets, hands, obj_pos, obj_yaw, rest.tilt)
             if best is None or depth < best[0] - 1e-4:
