@@ -179,3 +179,15 @@ def test_inconsistent_motion_library_is_a_format_error(tmp_path):
         MotionLibrary.load(tmp_path / "lib.npz")
     with pytest.raises(FileFormatError, match="does not exist"):
         MotionLibrary.load(tmp_path / "missing.npz")
+
+
+def test_the_shape_check_on_the_meta_device_does_not_import_torch_dynamo():
+    """Building a network on the meta device (the loader's shape check) must not import torch._dynamo:
+    that import alone is 1.7 s of every cold CLI run. A fresh interpreter, so nothing imported it before."""
+    import subprocess
+    import sys
+
+    code = ("import sys; from genhoi_core.pipeline import GenHOIPipeline; GenHOIPipeline.from_pretrained(); "
+            "print('torch._dynamo' in sys.modules)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300, check=True)
+    assert out.stdout.strip().splitlines()[-1] == "False"

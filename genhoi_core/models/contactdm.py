@@ -116,7 +116,11 @@ class ContactDM(nn.Module):
         self.text_proj = nn.Linear(config.text_dim, d)
         self.object_mlp = mlp(config.bps_points * 3, d, d)
         self.positions = nn.Parameter(torch.zeros(1, config.window + 2, d))
-        nn.init.normal_(self.positions, std=0.02)
+        # The checkpoint loader first builds every network on the meta device to check its shapes; normal_
+        # there runs a Python decomposition that imports torch._dynamo (1.7 s of a cold CLI run), and a meta
+        # tensor has no values to initialise. On a real device the initialisation is unchanged.
+        if not self.positions.is_meta:
+            nn.init.normal_(self.positions, std=0.02)
         cross = config.contact_aware and config.fusion == "cross_attention"
         self.blocks = nn.ModuleList([
             FusionBlock(dim=d, heads=config.num_heads, ff_mult=config.ff_mult, dropout=config.dropout,
@@ -124,7 +128,9 @@ class ContactDM(nn.Module):
         if config.contact_aware:
             self.contact_encoder = ContactAwareEncoder(out_dim=config.contact_feature_dim, pointnet=config.pointnet)
             self.contact_proj = nn.Linear(config.contact_feature_dim, d)
-            self.keyframe_time = nn.Embedding(config.window, d)
+            self.keyframe_time = nn.Embedding(config.window, d, _weight=torch.empty(config.window, d))
+            if not self.keyframe_time.weight.is_meta:  # (as for self.positions above)
+                nn.init.normal_(self.keyframe_time.weight)  # nn.Embedding's own initialisation
         self.out_norm = nn.LayerNorm(d)
         self.output = nn.Linear(d, rep.FEATURE_DIM)
 
