@@ -35,8 +35,9 @@ object marker also needs ``seq.object_mesh``. An MCAP metadata record named
 ``genhoi`` carries the text, fps, frame count and joint names.
 
 The message geometry and the dict layout come from :mod:`ros_layout`; this
-module only holds the schemas and the file writing. ``mcap``/``mcap_ros2`` are
-imported when :func:`write_mcap` runs, so importing this module is cheap.
+module only holds the schemas and the file writing; :mod:`cdr` encodes the messages
+(the same bytes as mcap_ros2's encoder, several times faster). ``mcap`` is imported
+when :func:`write_mcap` runs, so importing this module is cheap.
 """
 
 from __future__ import annotations
@@ -50,7 +51,7 @@ import numpy as np
 
 from genhoi_core import rotations, skeleton
 from genhoi_core.errors import FileFormatError, GenHOIError
-from genhoi_core.export import ros_layout
+from genhoi_core.export import cdr, ros_layout
 from genhoi_core.export.urdf_tf import UrdfKinematics
 from genhoi_core.fileio import atomic_open
 
@@ -165,14 +166,31 @@ def qos_profile_yaml(*, depth: int, transient_local: bool) -> str:
             f"  liveliness_lease_duration:{infinite}\n  avoid_ros_namespace_conventions: false\n")
 
 
-def _register_channel(writer, topic: str, schema, qos_yaml: str) -> None:
-    """Register ``topic`` with QoS metadata before mcap_ros2 would register it without any.
+class _SessionWriter:
+    """The MCAP writer with one channel per topic and messages CDR-encoded by :mod:`cdr`."""
 
-    mcap_ros2 0.6's Writer has no metadata argument: this uses its inner mcap writer and
-    channel table (pinned in requirements.txt), so write_message then finds the channel.
-    """
-    writer._channel_ids[topic] = writer._writer.register_channel(
-        topic=topic, message_encoding="cdr", schema_id=schema.id, metadata={"offered_qos_profiles": qos_yaml})
+    def __init__(self, stream, compression):
+        from mcap.writer import Writer
+
+        self.mcap = Writer(stream, compression=compression)
+        self.mcap.start(profile="ros2", library="genhoi")
+        self.schemas: dict[str, int] = {}
+        self.encoders: dict[str, object] = {}
+        self.channels: dict[str, tuple[int, str]] = {}
+
+    def add_channel(self, topic: str, type_name: str, qos_yaml: str) -> None:
+        if type_name not in self.schemas:  # a schema is the concatenated .msg text (rosbag2's ros2msg)
+            self.schemas[type_name] = self.mcap.register_schema(type_name, "ros2msg",
+                                                                concatenated_definition(type_name).encode())
+            self.encoders[type_name] = cdr.compile_encoder(type_name, MSG_DEFINITIONS)
+        channel = self.mcap.register_channel(topic=topic, message_encoding="cdr", schema_id=self.schemas[type_name],
+                                             metadata={"offered_qos_profiles": qos_yaml})
+        self.channels[topic] = (channel, type_name)
+
+    def write(self, topic: str, message: dict, time_ns: int, sequence: int = 0) -> None:
+        channel, type_name = self.channels[topic]
+        self.mcap.add_message(channel_id=channel, log_time=time_ns, publish_time=time_ns, sequence=sequence,
+                              data=self.encoders[type_name](message))
 
 
 def _transform_dict(parent: str, child: str, time_ns: int, xyz, quat_xyzw) -> dict:
@@ -212,7 +230,6 @@ def write_mcap(seq, path: str | os.PathLike, *, frame_id: str = "world", topic_p
     followed) and renamed, so a failure never leaves a truncated bag at ``path``.
     """
     from mcap.writer import CompressionType
-    from mcap_ros2.writer import Writer
 
     topics = topic_names(topic_prefix)
     if not isinstance(frame_id, str) or not _FRAME_RE.match(frame_id):
@@ -238,9 +255,7 @@ def write_mcap(seq, path: str | os.PathLike, *, frame_id: str = "world", topic_p
     body_t, body_q = kinematics.moving_transforms(positions, ros_layout.joint_state_names())
 
     with atomic_open(path, overwrite=overwrite) as stream:  # temp file beside path, no links followed, modes follow the umask
-        writer = Writer(stream, compression=compression_type)
-        schemas = {t: writer.register_msgdef(t, concatenated_definition(t))
-                   for t in (JOINT_STATE_TYPE, POSE_STAMPED_TYPE, MARKER_ARRAY_TYPE, STRING_TYPE, TF_TYPE)}
+        writer = _SessionWriter(stream, compression_type)
         channels = [(topics["joint_states"], JOINT_STATE_TYPE, 10, False),
                     (topics["object_pose"], POSE_STAMPED_TYPE, 10, False),
                     (topics["markers"], MARKER_ARRAY_TYPE, 10, False), (topics["text"], STRING_TYPE, 1, True),
@@ -249,8 +264,8 @@ def write_mcap(seq, path: str | os.PathLike, *, frame_id: str = "world", topic_p
         for topic, type_name, depth, latched in channels:
             if topic == topics["object_pose"] and not has_object:
                 continue
-            _register_channel(writer, topic, schemas[type_name], qos_profile_yaml(depth=depth, transient_local=latched))
-        writer.add_metadata("genhoi", {
+            writer.add_channel(topic, type_name, qos_profile_yaml(depth=depth, transient_local=latched))
+        writer.mcap.add_metadata("genhoi", {
             "text": seq.text, "fps": repr(float(seq.fps)), "num_frames": str(seq.num_frames),
             "frame_id": frame_id, "start_time_ns": str(int(start_time_ns)),
             "joint_state_names": json.dumps(ros_layout.joint_state_names()),
@@ -261,31 +276,24 @@ def write_mcap(seq, path: str | os.PathLike, *, frame_id: str = "world", topic_p
             "euler_convention": "intrinsic XYZ: R = Rx(rx) Ry(ry) Rz(rz)",
         })
         t0 = int(start_time_ns)
-        writer.write_message(topics["text"], schemas[STRING_TYPE], ros_layout.string_dict(seq.text),
-                             log_time=t0, publish_time=t0)
-        writer.write_message(DESCRIPTION_TOPIC, schemas[STRING_TYPE], ros_layout.string_dict(urdf),
-                             log_time=t0, publish_time=t0)
+        writer.write(topics["text"], ros_layout.string_dict(seq.text), t0)
+        writer.write(DESCRIPTION_TOPIC, ros_layout.string_dict(urdf), t0)
         fixed_t, fixed_q = kinematics.fixed_transforms()
         static = [_transform_dict(j.parent, j.child, t0, fixed_t[f], fixed_q[f]) for f, j in enumerate(kinematics.fixed)]
-        writer.write_message(TF_STATIC_TOPIC, schemas[TF_TYPE], {"transforms": static}, log_time=t0, publish_time=t0)
+        writer.write(TF_STATIC_TOPIC, {"transforms": static}, t0)
         for i in range(seq.num_frames):
             t = ros_layout.frame_time_ns(i, seq.fps, t0)
-            writer.write_message(topics["joint_states"], schemas[JOINT_STATE_TYPE],
-                                 ros_layout.joint_state_dict(positions[i], t), log_time=t, publish_time=t,
-                                 sequence=i)
+            writer.write(topics["joint_states"], ros_layout.joint_state_dict(positions[i], t), t, sequence=i)
             if has_object:
                 pose = {"header": ros_layout.header_dict(t, frame_id),
                         "pose": ros_layout.pose_dict(seq.object_pos[i], quats[i])}
-                writer.write_message(topics["object_pose"], schemas[POSE_STAMPED_TYPE], pose,
-                                     log_time=t, publish_time=t, sequence=i)
+                writer.write(topics["object_pose"], pose, t, sequence=i)
             transforms = [_transform_dict(j.parent, j.child, t, body_t[i, m], body_q[i, m])
                           for m, j in enumerate(kinematics.moving)]
             if has_object:
                 transforms.append(_transform_dict(frame_id, OBJECT_FRAME, t, seq.object_pos[i], quats[i]))
-            writer.write_message(TF_TOPIC, schemas[TF_TYPE], {"transforms": transforms},
-                                 log_time=t, publish_time=t, sequence=i)
+            writer.write(TF_TOPIC, {"transforms": transforms}, t, sequence=i)
             markers = ros_layout.marker_array_dict(seq, i, t, frame_id, object_triangles=triangles)
-            writer.write_message(topics["markers"], schemas[MARKER_ARRAY_TYPE], markers,
-                                 log_time=t, publish_time=t, sequence=i)
-        writer.finish()
+            writer.write(topics["markers"], markers, t, sequence=i)
+        writer.mcap.finish()
     return path
