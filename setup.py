@@ -74,7 +74,7 @@ setup(
     python_requires=">=3.10",
     entry_points={
         "console_scripts": [
-            "genhoi = genhoi_core.cli:main",
+            "genhoi = genhoi_core.cli:console_main",
             "generator = genhoi_ros.generator_node:main",
             "replay = genhoi_ros.replay_node:main",
         ],

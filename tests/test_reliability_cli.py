@@ -160,3 +160,20 @@ def test_a_file_size_limit_mid_run_keeps_the_previous_run(tmp_path):
         proc.stderr[-2000:]
     assert _state(out) == before
     assert sorted(p.name for p in tmp_path.iterdir()) == ["out"]
+
+
+def test_the_console_script_keeps_the_exit_status_outputs_and_messages(tmp_path):
+    """``genhoi`` (console_main) skips the interpreter's teardown: the exit status, the printed summary,
+    an error message and every output file must still come out whole."""
+    script = "import sys; from genhoi_core.cli import console_main; sys.argv[0] = 'genhoi'; console_main()"
+    ok = subprocess.run([sys.executable, "-c", script, "generate", "lift the box", "--object", str(BOX),
+                         "--out", str(tmp_path / "run"), *FAST, "--no-video"],
+                        capture_output=True, text=True, timeout=_RUN_TIMEOUT_S)
+    assert ok.returncode == 0, ok.stderr
+    assert ok.stdout.rstrip().splitlines()[-1].startswith("mcap")  # the summary's last line was flushed
+    summary = json.loads((tmp_path / "run" / "summary.json").read_text())
+    assert HOISequence.load_npz(tmp_path / "run" / "sequence.npz").metadata["run_id"] == summary["run_id"]
+    assert (tmp_path / "run" / "session.mcap").stat().st_size > 10_000
+    bad = subprocess.run([sys.executable, "-c", script, "sim", "check", str(tmp_path / "missing.npz")],
+                         capture_output=True, text=True, timeout=_RUN_TIMEOUT_S)
+    assert bad.returncode == 2 and "genhoi sim: error:" in bad.stderr

@@ -261,3 +261,23 @@ def test_the_grasp_keeps_contactdms_own_wrist_rotation():
 
     angle = np.degrees(rotations.rotation_angle(wrists(out), wrists(spun)))
     assert np.median(angle) < 6.0  # degrees; a palm squared to the surface from scratch is ~25 off
+
+
+def test_a_hand_tipped_into_the_surface_is_turned_flat_and_nothing_else():
+    """ContactDM's wrist rotation with the hand capsule tipped 30 degrees into the surface: the grasp keeps
+    that rotation but for the tilt, so the capsule's far end stays out of the object."""
+    from genhoi_core.data import motion as M
+    from genhoi_core.stages.finishing import _flattened_grip
+
+    limbs = M.Limbs.from_offsets(skeleton.REST_OFFSETS)
+    normal = np.array([[1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])  # object frame, per hand
+    flat = M.hand_rotation(limbs, np.array([[0.0, 0.0, 1.0], [0.0, 0.0, -1.0]]), normal)  # fingers along the face
+    tip = rotations.axis_angle_to_matrix(np.array([[0.0, np.radians(30.0), 0.0], [np.radians(30.0), 0.0, 0.0]]))
+    tipped = tip @ flat
+    for k in (0, 1):
+        assert abs((tipped[k] @ limbs.hand_axis[k]) @ normal[k]) == pytest.approx(0.5, abs=1e-6)  # sin 30 deg
+    out = _flattened_grip(limbs, (0, 1), tipped, normal)
+    for k in (0, 1):
+        assert abs((out[k] @ limbs.hand_axis[k]) @ normal[k]) < 1e-9
+    np.testing.assert_allclose(np.degrees(rotations.rotation_angle(out, tipped)), 30.0, atol=1e-6)
+    np.testing.assert_allclose(np.degrees(rotations.rotation_angle(out, flat)), 0.0, atol=1e-5)

@@ -8,7 +8,9 @@ reported on stderr with exit status 2, never as a traceback.
 from __future__ import annotations
 
 import argparse
+import atexit
 import importlib
+import os
 import sys
 from importlib.metadata import entry_points
 
@@ -68,5 +70,19 @@ def main(argv: list[str] | None = None) -> int:
         return 130
 
 
+def console_main() -> None:
+    """The ``genhoi`` console script: :func:`main`, then exit without the interpreter's module teardown.
+
+    Tearing down torch, MuJoCo and trimesh costs 0.3-0.7 s after the work is done. Every output is
+    closed (written to a staging folder and renamed) before ``main`` returns; the atexit handlers
+    still run and the standard streams are flushed, so skipping the teardown loses nothing.
+    """
+    code = main()
+    atexit._run_exitfuncs()
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(code)
+
+
 if __name__ == "__main__":
-    sys.exit(main())
+    console_main()

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import secrets
 import sys
 import time
@@ -14,6 +15,7 @@ from genhoi_core.fileio import atomic_write_text, check_output_dir, sigterm_rais
 
 _OUTPUT_NAMES = frozenset({"sequence.npz", "session.mcap", "animation.gif", "summary.json"})  # what one run writes
 _MAX_CANDIDATES = 16  # = genhoi_core.pipeline.MAX_CANDIDATES (not imported here: --help stays light)
+_MAX_THREADS = 256  # torch intra-op threads (more than any CPU here; a typo like 1000 is refused)
 _MAX_SEED = 2**63 - 1  # seeds are non-negative int64 (torch.Generator.manual_seed, numpy)
 
 
@@ -54,6 +56,9 @@ def add_parser(subparsers) -> None:
                         help="skip stage 3's contact-consistent finishing (the raw ContactDM output; for ablations)")
     parser.add_argument("--no-sim", action="store_true",
                         help="skip the MuJoCo check (then best-of-N cannot choose: one candidate, unchecked)")
+    parser.add_argument("--threads", type=_threads, default=None, metavar="N",
+                        help="torch CPU threads (default: one per candidate generated, up to the CPU count; "
+                             "a single 120-frame candidate is too small to split and runs faster on one)")
     parser.set_defaults(func=run)
 
 
@@ -125,6 +130,7 @@ def _int_in(low: int, high: int, shown: str | None = None):
 
 
 _candidates = _int_in(1, _MAX_CANDIDATES)
+_threads = _int_in(1, _MAX_THREADS)
 _seed = _int_in(0, _MAX_SEED, "2^63 - 1")
 
 
@@ -139,7 +145,28 @@ def _prepare_out(out: str, *, overwrite: bool) -> Path:
     return check_output_dir(out, overwrite=overwrite, is_replaceable=_holds_only_outputs)
 
 
+def _thread_count(args) -> int:
+    """--threads, else one per candidate the run generates (1 with --no-sim), up to the CPU count."""
+    if args.threads is not None:
+        return args.threads
+    return max(1, min(os.cpu_count() or 1, 1 if args.no_sim else args.candidates))
+
+
 def run(args) -> int:
+    threads = _thread_count(args)
+    if "torch" not in sys.modules:  # a fresh process: OpenMP reads this once, when torch loads (0.6 s faster at 1)
+        os.environ.setdefault("OMP_NUM_THREADS", str(threads))
+    import torch
+
+    previous = torch.get_num_threads()
+    torch.set_num_threads(threads)
+    try:
+        return _run(args)
+    finally:  # in-process callers (tests, notebooks) keep their own setting
+        torch.set_num_threads(previous)
+
+
+def _run(args) -> int:
     from genhoi_core.geometry.mesh import ObjectMesh
     from genhoi_core.metrics import evaluate_sequence
     from genhoi_core.models.guidance import GuidanceConfig

@@ -14,13 +14,18 @@ This stage turns the plan into one rigid-body story that every consumer gets:
 3. **Rest between contacts.** Outside the phases the object stands still on the
    floor in a stable pose (the mesh's own upright pose if it is stable, else the
    most probable stable pose of its convex hull), lowest point at z = 0.
-4. **Rigid grasp during contact.** At the start of a phase the grasp points are
-   fixed on the object's surface (on the object's sides along the body's
-   left/right axis for two hands, on the side facing the hand for one). The
-   object then moves rigidly with the holding hands' frame (their midpoint and
-   the body's heading) and, where the text asks for no lift, slides on the
-   floor. The arms are re-solved to the grasp points with the data generator's
-   two-bone IK, blended in and out over a short reach so no new seam appears.
+4. **Rigid grasp during contact.** While held, the object's path is halfway between
+   ContactDM's own object path and where the holding hands carry it (two estimates
+   of one motion); held in two hands it turns as the line between them turns; where
+   the text asks for no lift it slides on the floor. The grasp is fixed in the
+   object frame for the phase: first the surface points nearest ContactDM's hands
+   when the phase starts, with ContactDM's own wrist rotations (their mean in the
+   object frame, tilted flat onto the surface), then the same points palm-square,
+   then points on the object's sides; the first the arms reach without entering
+   the object wins. The arms are re-solved to it with the data generator's
+   two-bone IK, blended in and out over a short reach so no new seam appears. A
+   phase the arms cannot reach this way follows the hands' frame instead, and one
+   they cannot reach at all is dropped (the object stays at rest).
 5. **Contact labels** are rewritten to the phases, the only frames where a hand
    is placed on the surface.
 
@@ -399,21 +404,46 @@ def _arm_targets(limbs, joints, s, e, T, hands, grasp_local, normal_local, obj_p
     return idx, np.stack(targets, 1), np.stack(rots, 1), w
 
 
-def _arm_depth(sdf, limbs, joints, global_rot, root, local_rot, offsets, hand_target, hand_rot, weight, targets,
-               hands, obj_pos, obj_yaw, tilt) -> float:
-    """Deepest arm capsule (m) inside the object over a phase's frames, with the arms on ``targets``."""
+def _flattened_grip(limbs, hands, grip_local: np.ndarray, normal_local: np.ndarray) -> np.ndarray:
+    """ContactDM's wrist rotations turned (least rotation) so the hand capsule lies along the surface.
+
+    A hand tipped into the surface puts the capsule's far end (5 cm past the hand joint) inside
+    the object; turning only that tilt away keeps the rest of ContactDM's hand pose.
+    """
+    out = grip_local.copy()
+    for j, k in enumerate(hands):
+        axis = grip_local[j] @ limbs.hand_axis[k]
+        n = normal_local[j]
+        flat = axis - (axis @ n) * n
+        side = np.cross(axis, flat)
+        if np.linalg.norm(flat) < 1e-6 or np.linalg.norm(side) < 1e-9:  # straight into it, or already flat
+            continue
+        side = M.normalize(side)
+        out[j] = M.align(axis, side, M.normalize(flat), side) @ grip_local[j]  # a turn about ``side`` only
+    return out
+
+
+def _arm_fit(sdf, limbs, joints, global_rot, root, local_rot, offsets, hand_target, hand_rot, weight, targets,
+             hands, obj_pos, obj_yaw, tilt, max_reach_error: float) -> tuple[bool, float]:
+    """How a phase's arms fit ``targets``: (reachable, deepest arm capsule inside the object in m).
+
+    Reachable: the hand joints come within ``max_reach_error`` of their targets in at least four
+    fifths of the held frames (the rule by which ``finish`` gives up a phase's object path).
+    """
     idx, target, rot, w = targets
     ht, hr, wt = hand_target[idx].copy(), hand_rot[idx].copy(), weight[idx].copy()
     for j, k in enumerate(hands):
         ht[:, k], hr[:, k], wt[:, k] = target[:, j], rot[:, j], np.maximum(wt[:, k], w)
     _, posed, posed_rot = solve_arms(limbs, joints[idx], global_rot[idx], root[idx], ht, hr, wt)
+    missed = np.linalg.norm(posed[:, [_HANDS[k] for k in hands]] - target, axis=-1) > max_reach_error
+    reachable = bool(missed[w >= 1].any(axis=1).mean() <= 0.2)
     axes = _capsule_axes(posed, posed_rot, offsets)
     held = np.clip(idx, idx[w >= 1].min(), idx[w >= 1].max())  # the object rests at the phase's ends
     obj_rot = np.einsum("tij,jk->tik", _rz(obj_yaw[held]), tilt)
     in_object = np.einsum("tji,tpsj->tpsi", obj_rot, axes - obj_pos[held, None, None])
     depth = body.capsule_radii()[None, :, None] - sdf(in_object)
     parts = [p for k in hands for p in _ARM_PARTS[k]]
-    return float(depth[:, parts].max())
+    return reachable, float(depth[:, parts].max())
 
 
 # ----------------------------------------------------------------------------- the stage
@@ -585,20 +615,26 @@ def _finish_once(seq: HOISequence, mesh, config: FinishingConfig, modes: dict[in
             phase_rot = np.einsum("tij,jk->tik", _rz(obj_yaw[s:e]), rest.tilt)
             nearest = nearest_grasps(tmesh, sdf, (hands_now[s, hands] - obj_pos[s]) @ obj_rot_s)
             wrist_local = np.einsum("tji,thjk->thik", phase_rot, global_rot[s:e][:, [_WRISTS[k] for k in hands]])
-            grasps.append((*nearest, rotations.nearest_rotation(wrist_local.mean(axis=0))))
+            own_grip = rotations.nearest_rotation(wrist_local.mean(axis=0))
+            grasps.append((*nearest, _flattened_grip(limbs, hands, own_grip, nearest[1])))
+            grasps.append((*nearest, own_grip))
             grasps.append((*nearest, None))
         for fraction in config.grasp_height_fractions:
             height = (fraction - 0.5) * 2.0 * rest.half_height  # above the origin, world up
             grasps.append((*grasp_points(tmesh, dirs_local, up_local * height), None))
         best = None
-        for grasp_local, normal_local, grip_local in grasps:  # the first that keeps the arms out, else the shallowest
+        # The first grasp the arms reach that keeps them out of the object; else the reachable (then
+        # any) one with the shallowest arms.
+        for grasp_local, normal_local, grip_local in grasps:
             targets = _arm_targets(limbs, joints, s, e, T, hands, grasp_local, normal_local, obj_pos, obj_yaw,
                                    rest.tilt, config, grip_local)
-            depth = _arm_depth(sdf, limbs, joints, global_rot, root, local_rot, offsets, hand_target, hand_rot,
-                               weight, targets, hands, obj_pos, obj_yaw, rest.tilt)
-            if best is None or depth < best[0] - 1e-4:
-                best = (depth, grasp_local, normal_local, targets)
-            if depth <= _ARM_DEPTH_OK:
+            reachable, depth = _arm_fit(sdf, limbs, joints, global_rot, root, local_rot, offsets, hand_target,
+                                        hand_rot, weight, targets, hands, obj_pos, obj_yaw, rest.tilt,
+                                        config.max_reach_error)
+            rank = (not reachable, depth)
+            if best is None or rank[0] < best[0][0] or (rank[0] == best[0][0] and depth < best[0][1] - 1e-4):
+                best = (rank, grasp_local, normal_local, targets)
+            if reachable and depth <= _ARM_DEPTH_OK:
                 break
         _, phase.grasp_local, phase.normal_local, (idx, target, rot, w) = best
         for j, k in enumerate(hands):
