@@ -195,6 +195,9 @@ class GenHOIPipeline:
         geometry = self.geometry.get(mesh)
         text_emb = self.text_encoder.encode([text]).to(self.device)
         generator = torch.Generator(device="cpu").manual_seed(int(seed))
+        # The type the text asks for, read once: typed retrieval and the verifier's text rule both use it.
+        typed = verify_physics or (motion is None and (motion_source or self.default_motion_source()) == "retrieval")
+        interaction = self.text_interaction(text) if typed else None
         self._report(callback, "validating", 1, 1)
         timings["validate"] = time.perf_counter() - start
 
@@ -208,7 +211,7 @@ class GenHOIPipeline:
             if source not in MOTION_SOURCES[1:]:
                 raise OptionsError(f"motion_source must be one of {MOTION_SOURCES[1:]}, got {source!r}")
             motions = self._motions_from_source(source, text_emb, geometry, num_frames, generator, sampler,
-                                                callback, count, text=text, mesh=mesh)
+                                                callback, count, interaction=interaction, mesh=mesh)
         timings["motion"] = time.perf_counter() - t0
 
         raw, all_keyframes, all_poses = self._stages_1_2(text, mesh, geometry, text_emb, motions, num_frames,
@@ -221,7 +224,7 @@ class GenHOIPipeline:
         t0 = time.perf_counter()
         self._report(callback, "verifying", 0, count)
         if verify_physics:
-            results = verify.verify_candidates(finished, mesh=mesh, compliance=self._text_rule(text))
+            results = verify.verify_candidates(finished, mesh=mesh, compliance=_text_rule(interaction))
         else:
             results = [verify.CandidateResult(index=i, sequence=s, report=None, score=math.inf)
                        for i, s in enumerate(finished)]
@@ -297,13 +300,6 @@ class GenHOIPipeline:
             self._classifier = compliance.TextClassifier(self.text_encoder)
         return self._classifier.classify([text])[0]
 
-    def _text_rule(self, text: str):
-        """``sequence -> ComplianceResult`` for the interaction type the text asks for."""
-        from genhoi_core.metrics import compliance
-
-        kind = self.text_interaction(text)
-        return lambda sequence: compliance.text_compliance(sequence, interaction=kind)
-
     def keyframe_object_poses(self, window: HOISequence, keyframes, geometry, text_emb, surface) -> np.ndarray:
         """(K, 4, 4) world object poses at ``keyframes`` of ``window`` (stage 1, AnchorNet)."""
         return stage1.keyframe_object_poses(self.anchornet, window, keyframes, geometry, text_emb, surface)
@@ -335,7 +331,7 @@ class GenHOIPipeline:
         return seq
 
     def _motions_from_source(self, source, text_emb, geometry, num_frames, generator, sampler, callback, count,
-                             start: rep.CanonicalFrame | None = None, text: str | None = None,
+                             start: rep.CanonicalFrame | None = None, interaction: str | None = None,
                              mesh: ObjectMesh | None = None) -> list[HOISequence]:
         if source == "retrieval":
             from genhoi_core.motion_library import object_size
@@ -346,7 +342,7 @@ class GenHOIPipeline:
             # of about this size (one motion per candidate, so best-of-N chooses among different motions).
             return self.motion_library.retrieve(
                 text_emb[0].cpu(), num_frames=num_frames, count=count,
-                interaction=self.text_interaction(text) if text is not None else None,
+                interaction=interaction,
                 size=object_size(mesh) if mesh is not None else None)
         if self.prior is None:
             raise OptionsError("no motion prior is installed; pass a motion or use retrieval")
@@ -385,6 +381,13 @@ class GenHOIPipeline:
     def _report(callback, stage, step, total):
         if callback is not None and callback(stage, step, total) is False:
             raise GenerationCancelled(f"cancelled during {stage} ({step}/{total})")
+
+
+def _text_rule(interaction: str):
+    """``sequence -> ComplianceResult``: the text-compliance rule of ``interaction``."""
+    from genhoi_core.metrics import compliance
+
+    return lambda sequence: compliance.text_compliance(sequence, interaction=interaction)
 
 
 def _concatenate(pieces: list[HOISequence], num_frames: int) -> HOISequence:
