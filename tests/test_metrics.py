@@ -371,3 +371,17 @@ def test_a_120_frame_sequence_with_a_2k_face_object_evaluates():
     evaluate_sequence(seq)  # builds the per-mesh index once
     m = evaluate_sequence(seq, seq)
     assert m["p_hand_cm"] > 0.0 and m["contact_fraction"] == 1.0
+
+
+def test_head_below_pelvis_counts_only_folded_frames():
+    from genhoi_core import skeleton
+    from genhoi_core.data.generator import generate_sequence
+    from genhoi_core.metrics.physical import head_below_pelvis_frames, physical_figures
+
+    seq = generate_sequence(0, interaction="lift_carry", split="seen")
+    assert head_below_pelvis_frames(seq.joints) == 0  # the generator never folds the body that far
+    folded = np.array(seq.joints, np.float64)
+    head = skeleton.joint_index("head")
+    folded[10:17, head, 2] = folded[10:17, 0, 2] - 0.05  # 7 frames with the head 5 cm under the pelvis
+    assert head_below_pelvis_frames(folded) == 7
+    assert physical_figures(seq)["head_below_pelvis_frames"] == 0.0

@@ -239,7 +239,8 @@ _GT_DIFFERENCE = (("mpjpe_cm", "MPJPE (cm)"), ("t_root_cm", "T_root (cm)"), ("t_
                   ("o_obj", "O_obj"), ("o_obj_sym", "O_obj (sym.)"))
 _TEXT = (("text_compliance", "text compliance"),)
 _PHYSICS = (("plausible", "MuJoCo plausible (fraction)"), ("keyframe_seams", "seams (frames)"),
-            ("bone_length_range_cm", "bone-length range (cm)"), ("untouched_motion_frames", "untouched motion (frames)"))
+            ("bone_length_range_cm", "bone-length range (cm)"), ("untouched_motion_frames", "untouched motion (frames)"),
+            ("head_below_pelvis_frames", "head below pelvis (frames)"))
 _MAIN_LABELS = {"genhoi": "GenHOI (full)", "genhoi_gt": "GenHOI-GT", "wo_ca": "GenHOI w/o CA",
                 "interpolation": "keyframe interpolation (linear + slerp)"}
 

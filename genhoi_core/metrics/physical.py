@@ -6,7 +6,9 @@
 * **bone-length range**: the largest change over time of any bone's length (cm);
   0 for a body that is the FK of its rotations;
 * **untouched motion**: frames where the object moves faster than 5 cm/s while
-  no body capsule is within 5 cm of its surface (telekinesis).
+  no body capsule is within 5 cm of its surface (telekinesis);
+* **head below the pelvis**: frames where the head joint is lower than the pelvis joint, a fold
+  none of the interaction types asks for (issue 14: the old prior's "generic bend").
 """
 
 from __future__ import annotations
@@ -21,6 +23,7 @@ SEAM_FACTOR = 3.0  # a jump is this many times the neighbours' median ...
 SEAM_SLACK_M = 0.01  # ... plus this (m)
 UNTOUCHED_SPEED_M_S = 0.05  # object speed above this counts as moving
 TOUCH_DISTANCE_M = 0.05  # a body capsule within this of the object surface touches it
+_HEAD = skeleton.joint_index("head")
 _AXIS_SAMPLES = 5  # points along each capsule axis for the touch distance
 _CM = 100.0
 
@@ -75,8 +78,15 @@ def untouched_motion_frames(seq, sdf: GridSDF | None = None) -> int:
     return int(((speed > UNTOUCHED_SPEED_M_S) & far).sum())
 
 
+def head_below_pelvis_frames(joints: np.ndarray) -> int:
+    """Frames of (T, 24, 3) ``joints`` whose head joint is lower than the pelvis joint."""
+    joints = np.asarray(joints, np.float64)
+    return int((joints[:, _HEAD, 2] < joints[:, 0, 2]).sum())
+
+
 def physical_figures(seq) -> dict[str, float]:
-    """The three figures above for one sequence (counts in frames, lengths in cm)."""
+    """The figures above for one sequence (counts in frames, lengths in cm)."""
     return {"keyframe_seams": float(len(seam_frames(seq.object_pos))),
             "bone_length_range_cm": bone_length_range_cm(seq.joints),
-            "untouched_motion_frames": float(untouched_motion_frames(seq))}
+            "untouched_motion_frames": float(untouched_motion_frames(seq)),
+            "head_below_pelvis_frames": float(head_below_pelvis_frames(seq.joints))}
