@@ -8,14 +8,27 @@ package generates (docs/data.md)::
     pose = generate_static_pose(7, kind="hold")  # -> one-frame HOISequence (static 3D HOI)
 """
 
-from genhoi_core.data.generator import (GenerationError, foot_sliding, generate_sequence,  # noqa: F401
-                                        physical_checks)
-from genhoi_core.data.types import INTERACTIONS, TRAINING_INTERACTIONS, get_type  # noqa: F401
-from genhoi_core.data.objects import (SPLITS, LibraryObject, get_object, sample_object,  # noqa: F401
-                                      split_object_names)
-from genhoi_core.data.static_poses import STATIC_KINDS, generate_static_pose  # noqa: F401
+import importlib
 
-__all__ = ["INTERACTIONS", "SPLITS", "STATIC_KINDS", "TRAINING_INTERACTIONS", "get_type",
-           "GenerationError", "LibraryObject", "foot_sliding",
-           "generate_sequence", "generate_static_pose", "get_object", "physical_checks", "sample_object",
-           "split_object_names"]
+# Loaded on first use (PEP 562): inference imports a few of these modules (motion, types, store),
+# and the generator and object library behind the rest cost 70 ms of every cold CLI run.
+_EXPORTS = {
+    "GenerationError": "generator", "foot_sliding": "generator", "generate_sequence": "generator",
+    "physical_checks": "generator",
+    "INTERACTIONS": "types", "TRAINING_INTERACTIONS": "types", "get_type": "types",
+    "SPLITS": "objects", "LibraryObject": "objects", "get_object": "objects", "sample_object": "objects",
+    "split_object_names": "objects",
+    "STATIC_KINDS": "static_poses", "generate_static_pose": "static_poses",
+}
+__all__ = sorted(_EXPORTS)
+
+
+def __getattr__(name: str):
+    module = _EXPORTS.get(name)
+    if module is None:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    return getattr(importlib.import_module(f"{__name__}.{module}"), name)
+
+
+def __dir__():
+    return sorted(set(globals()) | set(_EXPORTS))
