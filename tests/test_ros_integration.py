@@ -258,16 +258,22 @@ def test_throttle_allows_at_most_the_rate():
 
 def test_feedback_is_rate_limited_for_a_long_sampler(graph, pipeline, tmp_path):
     _generator(graph, pipeline, tmp_path)
-    arrivals = []
+    arrivals, stages = [], []
+
+    def arrived(fb):
+        arrivals.append(time.monotonic())
+        stages.append(fb.feedback.stage)
+
     start = time.monotonic()
-    handle = graph.send(_goal(_box(), sampler_steps=150), lambda fb: arrivals.append(time.monotonic()))
+    handle = graph.send(_goal(_box(), sampler_steps=150), arrived)
     status, result = graph.result(handle, timeout=240.0)
     duration = time.monotonic() - start
     assert status == GoalStatus.STATUS_SUCCEEDED, result.error_message
     _wait(lambda: arrivals, 5.0, "feedback")
-    # the sender sends at most 30 per second of the goal (+ the first and the final one): a bound that
-    # holds however late the messages arrive; one message per denoising step would break it on a fast machine
-    assert len(arrivals) <= 30.0 * duration + 2, f"{len(arrivals)} feedback messages in {duration:.2f} s"
+    # the sender sends at most 30 per second of the goal, plus each stage's first report and the final one:
+    # a bound that holds however late the messages arrive; one message per denoising step would break it
+    stage_starts = 1 + sum(a != b for a, b in zip(stages, stages[1:]))
+    assert len(arrivals) <= 30.0 * duration + stage_starts + 1, f"{len(arrivals)} feedback messages in {duration:.2f} s"
 
 
 # ----------------------------------------------------------------------------- replay node
