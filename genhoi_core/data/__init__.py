@@ -8,10 +8,10 @@ package generates (docs/data.md)::
     pose = generate_static_pose(7, kind="hold")  # -> one-frame HOISequence (static 3D HOI)
 """
 
-import importlib
+from genhoi_core.lazy import lazy_attributes
 
 # Loaded on first use (PEP 562): inference imports a few of these modules (motion, types, store),
-# and the generator and object library behind the rest cost 70 ms of every cold CLI run.
+# and the generator and object library behind the rest would add to every cold CLI run.
 _EXPORTS = {
     "GenerationError": "generator", "foot_sliding": "generator", "generate_sequence": "generator",
     "physical_checks": "generator",
@@ -23,12 +23,4 @@ _EXPORTS = {
 __all__ = sorted(_EXPORTS)
 
 
-def __getattr__(name: str):
-    module = _EXPORTS.get(name)
-    if module is None:
-        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-    return getattr(importlib.import_module(f"{__name__}.{module}"), name)
-
-
-def __dir__():
-    return sorted(set(globals()) | set(_EXPORTS))
+__getattr__, __dir__ = lazy_attributes(__name__, _EXPORTS, globals())

@@ -9,7 +9,7 @@ See ``plausibility.py`` for what is checked and ``model.py`` for the MuJoCo mode
 object). docs/simulation.md has the details and the defaults.
 """
 
-import importlib
+from genhoi_core.lazy import lazy_attributes
 
 # Loaded on first use (PEP 562), so that ``genhoi_core.simulation.defaults`` -- all the
 # command-line parser needs -- does not import MuJoCo and torch.
@@ -23,12 +23,4 @@ _EXPORTS = {
 __all__ = sorted(_EXPORTS)
 
 
-def __getattr__(name: str):
-    module = _EXPORTS.get(name)
-    if module is None:
-        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-    return getattr(importlib.import_module(f"{__name__}.{module}"), name)
-
-
-def __dir__():
-    return sorted(set(globals()) | set(_EXPORTS))
+__getattr__, __dir__ = lazy_attributes(__name__, _EXPORTS, globals())
