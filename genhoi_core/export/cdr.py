@@ -20,7 +20,7 @@ import functools
 import operator
 import re
 import struct
-from typing import Callable
+from typing import Callable, NamedTuple
 
 from genhoi_core.errors import GenHOIError
 
@@ -28,6 +28,7 @@ _HEADER = b"\x00\x01\x00\x00"  # CDR_LE encapsulation kind, options 0
 _FORMATS = {"bool": "?", "byte": "B", "char": "B", "int8": "b", "uint8": "B", "int16": "h", "uint16": "H",
             "int32": "i", "uint32": "I", "int64": "q", "uint64": "Q", "float32": "f", "float64": "d"}
 _FLOATS = ("float32", "float64")
+_STRINGS = ("string", "wstring")
 _FIELD_RE = re.compile(r"^(?P<type>[A-Za-z0-9_/]+)(?:<=\d+)?(?P<array>\[(?P<bound><=)?(?P<size>\d*)\])?$")
 
 Writer = Callable[[bytearray, object], None]  # appends one field's value to the buffer
@@ -67,7 +68,7 @@ def _string_writer(default) -> Writer:
 
 
 def _primitive_writer(type_name: str, default) -> Writer:
-    if type_name in ("string", "wstring"):
+    if type_name in _STRINGS:
         return _string_writer(default)
     fmt = struct.Struct("<" + _FORMATS[type_name])
 
@@ -78,9 +79,8 @@ def _primitive_writer(type_name: str, default) -> Writer:
 
 
 def _primitive_array_writer(type_name: str, fixed: int | None, bound: int | None) -> Writer:
-    string = type_name in ("string", "wstring")
-    element = None if string else _primitive_writer(type_name, None)
-    size = 0 if string else struct.calcsize(_FORMATS[type_name])
+    string = type_name in _STRINGS
+    element = _primitive_writer(type_name, None)
     coerce = float if type_name in _FLOATS else (bool if type_name == "bool" else int)
     raw = type_name in ("uint8", "byte", "char")
 
@@ -97,15 +97,11 @@ def _primitive_array_writer(type_name: str, fixed: int | None, bound: int | None
             return
         if isinstance(values, bytes):
             buf.extend(values)
-        elif string:
-            for value in values:
-                _pad(buf, 4)
-                buf.extend(_string_bytes(str(value) if value is not None else ""))
-        elif any(v is None for v in values):  # a fixed-size array padded with defaults
+        elif string or any(v is None for v in values):  # strings; a fixed-size array padded with defaults
             for value in values:
                 element(buf, value)
         else:
-            _pad(buf, size)
+            _pad(buf, struct.calcsize(_FORMATS[type_name]))
             buf.extend(struct.pack(f"<{len(values)}{_FORMATS[type_name]}", *map(coerce, values)))
     return write
 
@@ -188,6 +184,58 @@ class _NumericRun:
         return True
 
 
+class Field(NamedTuple):
+    """One field of a ``.msg`` definition."""
+
+    name: str
+    type: str  # a primitive ("float64", "string") or a message, always as ``pkg/Type``
+    is_array: bool
+    fixed: int | None  # the size of a fixed-size array
+    bound: int | None  # the upper bound of a bounded array
+    default: object  # a primitive scalar's default value, else None
+
+    @property
+    def primitive(self) -> bool:
+        return self.type in _FORMATS or self.type in _STRINGS
+
+
+def short_type_name(type_name: str) -> str:
+    """``pkg/msg/Type`` -> ``pkg/Type`` (other names unchanged)."""
+    parts = type_name.split("/")
+    return f"{parts[0]}/{parts[2]}" if len(parts) == 3 and parts[1] == "msg" else type_name
+
+
+def parse_fields(name: str, definitions: dict[str, str]) -> list[Field]:
+    """The fields of message ``name`` (``pkg/Type``) in ``definitions``, constants skipped."""
+    if name not in definitions:
+        raise CdrError(f"no definition for message type {name}")
+    package, fields = name.split("/")[0], []
+    for line in definitions[name].splitlines():
+        tokens = line.split("#")[0].split()
+        if not tokens:
+            continue
+        if len(tokens) < 2:
+            raise CdrError(f"{name}: cannot read the field line {line!r}")
+        if "=" in tokens[1] or (len(tokens) > 2 and tokens[2].startswith("=")):
+            continue  # a constant, not a field
+        match = _FIELD_RE.match(tokens[0])
+        if not match:
+            raise CdrError(f"{name}: cannot read the field type {tokens[0]!r}")
+        base, size = match["type"], int(match["size"]) if match["size"] else None
+        primitive = base in _FORMATS or base in _STRINGS
+        if not primitive and "/" not in base:
+            base = f"{package}/{base}"
+        is_array = match["array"] is not None
+        text = tokens[2] if len(tokens) > 2 else None
+        default = None
+        if text is not None and primitive and not is_array:
+            default = (text.strip("'\"") if base in _STRINGS else
+                       text.lower() == "true" if base == "bool" else _coerce(base, text, None))
+        fields.append(Field(tokens[1], base, is_array, size if is_array and not match["bound"] else None,
+                            size if match["bound"] else None, default))
+    return fields
+
+
 class _Compiler:
     """Message writers built from the ``.msg`` texts, each once (nested ones compiled on first use)."""
 
@@ -196,42 +244,12 @@ class _Compiler:
         self.writers: dict[str, Writer] = {}
         self.layouts: dict[str, list | None] = {}
 
-    def parse(self, name: str) -> list[tuple[str, str, bool, int | None, int | None, object]]:
-        """(field, type, is_array, fixed size, bound, default) of each field of ``name`` (constants skipped)."""
-        if name not in self.definitions:
-            raise CdrError(f"no definition for message type {name}")
-        package, fields = name.split("/")[0], []
-        for line in self.definitions[name].splitlines():
-            tokens = line.split("#")[0].split()
-            if not tokens:
-                continue
-            if len(tokens) < 2:
-                raise CdrError(f"{name}: cannot read the field line {line!r}")
-            if "=" in tokens[1] or (len(tokens) > 2 and tokens[2].startswith("=")):
-                continue  # a constant, not a field
-            match = _FIELD_RE.match(tokens[0])
-            if not match:
-                raise CdrError(f"{name}: cannot read the field type {tokens[0]!r}")
-            base, size = match["type"], int(match["size"]) if match["size"] else None
-            primitive = base in _FORMATS or base in ("string", "wstring")
-            if not primitive and "/" not in base:
-                base = f"{package}/{base}"
-            text = tokens[2] if len(tokens) > 2 else None
-            default = None
-            if text is not None and primitive and match["array"] is None:
-                default = (text.strip("'\"") if base in ("string", "wstring") else
-                           text.lower() == "true" if base == "bool" else _coerce(base, text, None))
-            fixed = size if match["array"] is not None and not match["bound"] else None
-            fields.append((tokens[1], base, match["array"] is not None, fixed,
-                           size if match["bound"] else None, default))
-        return fields
-
     def numeric_layout(self, name: str) -> list | None:
         """(path, type, default) of every field when ``name`` holds only numbers, else None."""
         if name not in self.layouts:
             self.layouts[name] = None  # a recursive definition is not numeric
             layout = []
-            for field, base, is_array, _, _, default in self.parse(name):
+            for field, base, is_array, _, _, default in parse_fields(name, self.definitions):
                 inner = None if is_array else self._field_layout(field, base, default)
                 if inner is None:
                     layout = None
@@ -243,7 +261,7 @@ class _Compiler:
     def _field_layout(self, field: str, base: str, default) -> list | None:
         if base in _FORMATS:
             return [((field,), base, default)]
-        if base in ("string", "wstring"):
+        if base in _STRINGS:
             return None
         inner = self.numeric_layout(base)
         return None if inner is None else [((field, *path), kind, d) for path, kind, d in inner]
@@ -264,7 +282,7 @@ class _Compiler:
 
         self.writers[name] = write  # registered first: a nested field may refer back to it
         run: list = []
-        for field, base, is_array, fixed, bound, default in self.parse(name):
+        for field, base, is_array, fixed, bound, default in parse_fields(name, self.definitions):
             inner = None if is_array else self._field_layout(field, base, default)
             if inner is not None:
                 run += inner
@@ -280,7 +298,7 @@ class _Compiler:
         return write
 
     def _field_writer(self, base: str, is_array: bool, fixed, bound, default) -> Writer:
-        if base in _FORMATS or base in ("string", "wstring"):
+        if base in _FORMATS or base in _STRINGS:
             return _primitive_array_writer(base, fixed, bound) if is_array else _primitive_writer(base, default)
         if base not in self.definitions:
             raise CdrError(f"no definition for message type {base}")
@@ -311,9 +329,7 @@ def compile_encoder(type_name: str, definitions: dict[str, str]) -> Callable[[ob
     ``definitions`` maps ``pkg/Type`` to the ``.msg`` text (fields and constants; ``#`` comments
     allowed); types inside a definition without a package are looked up in its own package.
     """
-    parts = type_name.split("/")
-    short = f"{parts[0]}/{parts[2]}" if len(parts) == 3 and parts[1] == "msg" else type_name
-    writer = _Compiler(definitions).message_writer(short)
+    writer = _Compiler(definitions).message_writer(short_type_name(type_name))
 
     def encode(message) -> bytes:
         buf = bytearray(_HEADER)

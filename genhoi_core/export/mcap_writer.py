@@ -94,24 +94,7 @@ MSG_DEFINITIONS: dict[str, str] = {
     "tf2_msgs/TFMessage": "geometry_msgs/TransformStamped[] transforms",
 }
 
-_PRIMITIVES = {"bool", "byte", "char", "float32", "float64", "int8", "uint8", "int16", "uint16", "int32",
-               "uint32", "int64", "uint64", "string", "wstring"}
 _SEPARATOR = "=" * 80
-
-
-def _field_types(package: str, definition: str) -> list[str]:
-    """Fully qualified ``pkg/Type`` names of the non-primitive fields, in order."""
-    out = []
-    for line in definition.splitlines():
-        tokens = line.split()
-        if not tokens or "=" in tokens[0] or (len(tokens) > 1 and "=" in tokens[1]):
-            continue  # constants ("int32 ADD=0") never have complex types
-        base = re.sub(r"\[.*\]$", "", tokens[0])  # "Point[]", "Point[<=3]", "Point[4]"
-        base = re.sub(r"<=\d+$", "", base)  # bounded strings "string<=10"
-        if base in _PRIMITIVES:
-            continue
-        out.append(base if "/" in base else f"{package}/{base}")
-    return out
 
 
 def concatenated_definition(type_name: str) -> str:
@@ -120,13 +103,13 @@ def concatenated_definition(type_name: str) -> str:
     The top-level definition first, then each dependency once in depth-first
     order, each after an 80-``=`` line and ``MSG: pkg/Type``.
     """
-    short = _short_name(type_name)
+    short = cdr.short_type_name(type_name)
     if short not in MSG_DEFINITIONS:
         raise GenHOIError(f"no message definition for {type_name}; known: {', '.join(sorted(MSG_DEFINITIONS))}")
     order: list[str] = []
 
     def visit(name: str) -> None:
-        for dep in _field_types(name.split("/")[0], MSG_DEFINITIONS[name]):
+        for dep in (f.type for f in cdr.parse_fields(name, MSG_DEFINITIONS) if not f.primitive):
             if dep not in MSG_DEFINITIONS:
                 raise GenHOIError(f"{name} needs {dep}, which has no definition here")
             if dep not in order and dep != short:
@@ -138,13 +121,6 @@ def concatenated_definition(type_name: str) -> str:
     for dep in order:
         parts += [_SEPARATOR, f"MSG: {dep}", MSG_DEFINITIONS[dep]]
     return "\n".join(parts) + "\n"
-
-
-def _short_name(type_name: str) -> str:
-    parts = type_name.split("/")
-    if len(parts) == 3 and parts[1] == "msg":
-        return f"{parts[0]}/{parts[2]}"
-    return type_name
 
 
 JOINT_STATE_TYPE = "sensor_msgs/msg/JointState"
