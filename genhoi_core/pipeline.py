@@ -195,9 +195,11 @@ class GenHOIPipeline:
         geometry = self.geometry.get(mesh)
         text_emb = self.text_encoder.encode([text]).to(self.device)
         generator = torch.Generator(device="cpu").manual_seed(int(seed))
+        source = "given" if motion is not None else motion_source or self.default_motion_source()
+        if motion is None and source not in MOTION_SOURCES[1:]:
+            raise OptionsError(f"motion_source must be one of {MOTION_SOURCES[1:]}, got {source!r}")
         # The type the text asks for, read once: typed retrieval and the verifier's text rule both use it.
-        typed = verify_physics or (motion is None and (motion_source or self.default_motion_source()) == "retrieval")
-        interaction = self.text_interaction(text) if typed else None
+        interaction = self.text_interaction(text) if verify_physics or source == "retrieval" else None
         self._report(callback, "validating", 1, 1)
         timings["validate"] = time.perf_counter() - start
 
@@ -205,11 +207,8 @@ class GenHOIPipeline:
         if motion is not None:
             if not isinstance(motion, HOISequence):
                 raise SequenceError(f"motion must be an HOISequence, got {type(motion).__name__}")
-            source, motions = "given", [motion] * count
+            motions = [motion] * count
         else:
-            source = motion_source or self.default_motion_source()
-            if source not in MOTION_SOURCES[1:]:
-                raise OptionsError(f"motion_source must be one of {MOTION_SOURCES[1:]}, got {source!r}")
             motions = self._motions_from_source(source, text_emb, geometry, num_frames, generator, sampler,
                                                 callback, count, interaction=interaction, mesh=mesh)
         timings["motion"] = time.perf_counter() - t0

@@ -176,9 +176,7 @@ def nearest_rotation(matrix: np.ndarray) -> np.ndarray:
     Used to average rotations (project the mean matrix) and to re-orthonormalise drifted ones.
     """
     u, _, vt = np.linalg.svd(np.asarray(matrix, np.float64))
-    flip = np.where(np.linalg.det(u @ vt) < 0.0, -1.0, 1.0)
-    u = u.copy()
-    u[..., :, 2] *= flip[..., None]
+    u[..., :, 2] *= np.where(np.linalg.det(u @ vt) < 0.0, -1.0, 1.0)[..., None]  # det +1: flip the last axis
     return u @ vt
 
 

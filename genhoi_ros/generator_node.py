@@ -258,16 +258,17 @@ class GeneratorNode(Node):
         """Run the pipeline, publish the chosen (checked) sequence; ``(HOITrajectory, result)``."""
         tracker = mb.ProgressTracker()
         throttle = node_utils.Throttle(MAX_FEEDBACK_HZ)
-        last_stage = [None]
+        last_stage = None
 
         def callback(stage, step, total):
+            nonlocal last_stage
             if should_stop():
                 return False
             feedback = tracker.update(stage, step, total)
             # Each stage's first report always goes out (a few per window); reports within a stage are
             # capped at MAX_FEEDBACK_HZ, so a fast stage is not hidden behind the one before it.
-            if on_feedback is not None and (stage != last_stage[0] or throttle.ready()):
-                last_stage[0] = stage
+            if on_feedback is not None and (stage != last_stage or throttle.ready()):
+                last_stage = stage
                 on_feedback(feedback)
             return True
 

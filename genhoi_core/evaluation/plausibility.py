@@ -106,7 +106,7 @@ def summarise(rows: list[dict]) -> dict:
             "keyframe_seams": float(np.sum([r["keyframe_seams"] for r in mine])),
             "bone_length_range_cm_max": float(np.max([r["bone_length_range_cm"] for r in mine])),
             "untouched_motion_frames": float(np.sum([r["untouched_motion_frames"] for r in mine])),
-            "head_below_pelvis_results": int(sum(r.get("head_below_pelvis_frames", 0) > 0 for r in mine)),
+            "head_below_pelvis_results": int(sum(r["head_below_pelvis_frames"] > 0 for r in mine)),
             "by_kind": {k: float(np.mean(v)) for k, v in sorted(by_kind.items())},
             "text_by_kind": {k: float(np.mean(v)) for k, v in sorted(text_by_kind.items())},
             "failure_reasons": dict(reasons.most_common()),
@@ -131,7 +131,7 @@ def markdown(report: dict, *, command: str) -> str:
                      f"{s['candidates_plausible_mean']:.2f} | "
                      f"{s['max_penetration_cm']:.2f} | {s['object_below_floor_cm_max']:.2f} | "
                      f"{s['keyframe_seams']:.0f} | {s['bone_length_range_cm_max']:.3f} | "
-                     f"{s['untouched_motion_frames']:.0f} | {s.get('head_below_pelvis_results', 0)} |")
+                     f"{s['untouched_motion_frames']:.0f} | {s['head_below_pelvis_results']} |")
     for name, s in report["sets"].items():
         lines += ["", f"**{name}**, per interaction type, plausible / plausible and following the text: "
                   + ", ".join(f"{k} {v:.0%} / {s['text_by_kind'][k]:.0%}" for k, v in s["by_kind"].items())]

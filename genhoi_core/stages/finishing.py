@@ -616,8 +616,10 @@ def _finish_once(seq: HOISequence, mesh, config: FinishingConfig, modes: dict[in
             nearest = nearest_grasps(tmesh, sdf, (hands_now[s, hands] - obj_pos[s]) @ obj_rot_s)
             wrist_local = np.einsum("tji,thjk->thik", phase_rot, global_rot[s:e][:, [_WRISTS[k] for k in hands]])
             own_grip = rotations.nearest_rotation(wrist_local.mean(axis=0))
-            grasps.append((*nearest, _flattened_grip(limbs, hands, own_grip, nearest[1])))
-            grasps.append((*nearest, own_grip))
+            flat_grip = _flattened_grip(limbs, hands, own_grip, nearest[1])
+            grasps.append((*nearest, flat_grip))
+            if not np.allclose(flat_grip, own_grip):  # a hand already along the surface is tried once
+                grasps.append((*nearest, own_grip))
             grasps.append((*nearest, None))
         for fraction in config.grasp_height_fractions:
             height = (fraction - 0.5) * 2.0 * rest.half_height  # above the origin, world up
@@ -631,8 +633,8 @@ def _finish_once(seq: HOISequence, mesh, config: FinishingConfig, modes: dict[in
             reachable, depth = _arm_fit(sdf, limbs, joints, global_rot, root, local_rot, offsets, hand_target,
                                         hand_rot, weight, targets, hands, obj_pos, obj_yaw, rest.tilt,
                                         config.max_reach_error)
-            rank = (not reachable, depth)
-            if best is None or rank[0] < best[0][0] or (rank[0] == best[0][0] and depth < best[0][1] - 1e-4):
+            rank = (not reachable, depth)  # reachable first, then shallower by more than 0.1 mm
+            if best is None or (rank[0], depth + 1e-4) < best[0]:
                 best = (rank, grasp_local, normal_local, targets)
             if reachable and depth <= _ARM_DEPTH_OK:
                 break
