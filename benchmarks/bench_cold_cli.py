@@ -8,7 +8,9 @@ text-embedding cache):
   (the prompt's embedding comes from the on-disk cache, as for any repeated prompt);
 * ``cli, 1 candidate``: the same with ``--candidates 1`` (no best-of-N batch);
 * ``cli, new prompt``: ``cli`` with an empty cache folder (the text encoder loads);
-* ``import torch``: ``python -c "import torch"``, the floor every run pays.
+* ``import torch``: ``python -c "import torch"``, the floor every run pays;
+* ``torch, no teardown``: the same, leaving with ``os._exit`` as the ``genhoi`` console script
+  does (the difference is what the interpreter's teardown of torch costs).
 
 Prints the median wall and CPU (user + sys) seconds of each, the ratios to the
 ``import torch`` floor, and the load average (the machine may be shared: wall
@@ -60,7 +62,9 @@ def main(argv=None) -> int:
                 "--overwrite", "--no-sim", "--no-video"]
     runs = {"cli": (generate, cached_env), "cli, 1 candidate": (generate + ["--candidates", "1"], cached_env),
             "cli, new prompt": (generate, None),
-            "import torch": ([sys.executable, "-c", "import torch"], dict(os.environ))}
+            "import torch": ([sys.executable, "-c", "import torch"], dict(os.environ)),
+            # the same without the interpreter's teardown, as the genhoi console script exits
+            "torch, no teardown": ([sys.executable, "-c", "import os, torch; os._exit(0)"], dict(os.environ))}
     _timed(generate, cached_env)  # warm-up: page cache, and the prompt's embedding on disk
     times: dict[str, list[tuple[float, float]]] = {name: [] for name in runs}
     for repeat in range(args.repeats):
@@ -73,7 +77,7 @@ def main(argv=None) -> int:
     print(f"cold CLI, {args.repeats} runs each, medians ({os.cpu_count()} CPUs, load average {load:.1f}):")
     for name, values in times.items():
         wall, cpu = statistics.median(w for w, _ in values), statistics.median(c for _, c in values)
-        print(f"  {name:17s} wall {wall:5.2f} s (x{wall / floor:4.2f} of import torch)  CPU {cpu:5.2f} s   "
+        print(f"  {name:18s} wall {wall:5.2f} s (x{wall / floor:4.2f} of import torch)  CPU {cpu:5.2f} s   "
               f"[min {min(w for w, _ in values):.2f} s, max {max(w for w, _ in values):.2f} s]")
     cli = statistics.median(w for w, _ in times["cli"])
     print(f"target: cli <= {TARGET_S:g} s wall: {'OK' if cli <= TARGET_S else 'NOT MET'} ({cli:.2f} s)")

@@ -73,7 +73,7 @@ def main(argv: list[str] | None = None) -> int:
 def console_main() -> None:
     """The ``genhoi`` console script: :func:`main`, then exit without the interpreter's module teardown.
 
-    Tearing down torch, MuJoCo and trimesh costs 0.3-0.7 s after the work is done. Every output is
+    Tearing down torch alone costs 0.5 s after the work is done (benchmarks/bench_cold_cli.py). Every output is
     closed (written to a staging folder and renamed) before ``main`` returns; the atexit handlers
     still run and the standard streams are flushed, so skipping the teardown loses nothing.
     """
