@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import math
 import os
+import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -102,6 +103,27 @@ def _frames_of(motion: HOISequence, start: int, count: int) -> HOISequence:
     return HOISequence(joints=motion.joints[idx], local_rot6d=motion.local_rot6d[idx], root_pos=motion.root_pos[idx],
                        object_pos=motion.object_pos[idx], object_rot=motion.object_rot[idx],
                        contacts=motion.contacts[idx], fps=motion.fps, rest_offsets=motion.rest_offsets)
+
+
+def _prepare_stage3(mesh: ObjectMesh, *, finishing: bool, verify_physics: bool) -> threading.Thread:
+    """Start computing stage 3's per-mesh data (finishing geometry, the MuJoCo convex decomposition) in
+    a thread while stages 1-2 run: a new mesh costs 0.2-3 s there that would otherwise be paid after
+    the diffusion. Both are cached per mesh, so stage 3 then finds them ready."""
+
+    def work():
+        try:
+            if finishing:
+                stage3.mesh_geometry(mesh)
+            if verify_physics:
+                verify.prepare(mesh)
+        except Exception:  # noqa: BLE001 - stage 3 recomputes it and raises the error where it belongs
+            pass
+
+    # Not a daemon: a thread still inside torch or trimesh when the interpreter finalises can crash
+    # it, so exit waits for it (at most the 0.2-3 s above) when a generation ended early.
+    thread = threading.Thread(target=work, name="genhoi-stage3-mesh")
+    thread.start()
+    return thread
 
 
 def _checked_candidates(candidates) -> int:
@@ -193,6 +215,7 @@ class GenHOIPipeline:
         mesh = mesh if isinstance(mesh, ObjectMesh) else ObjectMesh.load(mesh)
         mesh, _ = mesh.canonicalised()
         geometry = self.geometry.get(mesh)
+        preparing = _prepare_stage3(mesh, finishing=finishing, verify_physics=verify_physics)
         text_emb = self.text_encoder.encode([text]).to(self.device)
         generator = torch.Generator(device="cpu").manual_seed(int(seed))
         source = "given" if motion is not None else motion_source or self.default_motion_source()
@@ -217,6 +240,7 @@ class GenHOIPipeline:
                                                          generator, sampler, callback, keyframe_object_poses,
                                                          timings)
         t0 = time.perf_counter()
+        preparing.join()
         self._report(callback, "finishing", 0, count)
         finished = [stage3.finish(seq, mesh) if finishing else seq for seq in raw]
         timings["finishing"] = time.perf_counter() - t0

@@ -1,5 +1,7 @@
 """The pipeline with freshly initialised (untrained) networks: plumbing, not quality."""
 
+import time
+
 import numpy as np
 import pytest
 import torch
@@ -116,3 +118,31 @@ def test_callback_cancels(pipeline, box):
         pipeline.generate("lift the box", box, seed=0, sampler=FAST, callback=cancel_in_diffusion)
     # The pipeline is still usable afterwards.
     assert pipeline.generate("lift the box", box, seed=0, sampler=FAST).sequence.num_frames == 120
+
+
+def test_stage3_mesh_data_is_prepared_while_stages_1_2_run(pipeline):
+    """A new mesh's finishing geometry and MuJoCo decomposition are computed in the background: both
+    are in their caches before the diffusion ends, not only once stage 3 asks for them."""
+    from genhoi_core.simulation import model as sim_model
+    from genhoi_core.stages import finishing
+
+    tub = trimesh.creation.annulus(r_min=0.12, r_max=0.17, height=0.23)  # concave: decomposed
+    mesh = ObjectMesh.from_trimesh(tub, name="tub")
+    key = mesh.canonicalised()[0].sha256
+    seen = {}
+
+    def ready():
+        with sim_model._CACHE_LOCK:
+            physics = any(k[0] == key for k in sim_model._PHYSICS_CACHE)
+        return key in finishing._mesh_cache and physics
+
+    def wait_in_diffusion(stage, step, total):
+        if stage == "diffusion" and not seen:
+            deadline = time.monotonic() + 60.0
+            while not ready() and time.monotonic() < deadline:
+                time.sleep(0.02)
+            seen["ready"] = ready()
+        return True
+
+    pipeline.generate("lift the tub", mesh, seed=0, sampler=FAST, candidates=2, callback=wait_in_diffusion)
+    assert seen == {"ready": True}

@@ -267,23 +267,25 @@ def _inside_any(hulls, point) -> bool:
 
 
 def test_new_concave_mesh_past_the_budget_gets_the_axis_split(tmp_path, monkeypatch):
-    """No waiting for CoACD: with a zero budget the axis split answers, keeps the ring's hole open,
-    covers its wall, and is cached (a second call does not start CoACD)."""
+    """No waiting for CoACD: with the default (zero) budget the axis split answers without starting
+    CoACD at all, keeps the ring's hole open, covers its wall, and is cached."""
     monkeypatch.setenv("GENHOI_CACHE_DIR", str(tmp_path))
     ring = trimesh.creation.annulus(r_min=0.05, r_max=0.1, height=0.1)
     mesh = ObjectMesh.from_arrays(ring.vertices, ring.faces, name="ring")
-    hulls, how = sim_model.convex_decomposition(mesh, max_hulls=8, budget_s=0.0)
+
+    def no_coacd(*args, **kwargs):
+        raise AssertionError("CoACD started with a zero budget")
+
+    monkeypatch.setattr(sim_model, "_start_coacd", no_coacd)
+    assert sim_model.DECOMPOSITION_BUDGET_S == 0.0
+    hulls, how = sim_model.convex_decomposition(mesh, max_hulls=8)
     assert how == "axis_split" and 4 <= len(hulls) <= 8
     assert not _inside_any(hulls, [0, 0, 0]) and not _inside_any(hulls, [0.02, 0.01, 0.04])  # the hole
     for angle in np.linspace(0, 2 * np.pi, 12, endpoint=False):  # the wall, all the way round
         assert _inside_any(hulls, [0.075 * np.cos(angle), 0.075 * np.sin(angle), 0.0])
     assert max(np.abs(h).max(axis=0)[2] for h in hulls) <= 0.05 + 1e-9  # no piece pokes out of the mesh
-
-    def no_coacd(*args, **kwargs):
-        raise AssertionError("CoACD started for a cached mesh")
-
-    monkeypatch.setattr(sim_model, "_start_coacd", no_coacd)
-    again, how = sim_model.convex_decomposition(mesh, max_hulls=8, budget_s=0.0)
+    assert list(tmp_path.rglob("*.npz")), "the split is cached on disk"
+    again, how = sim_model.convex_decomposition(mesh, max_hulls=8)
     assert how == "axis_split" and len(again) == len(hulls)
     assert all(np.array_equal(a, b) for a, b in zip(again, hulls))
 

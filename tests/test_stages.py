@@ -281,3 +281,13 @@ def test_a_hand_tipped_into_the_surface_is_turned_flat_and_nothing_else():
         assert abs((out[k] @ limbs.hand_axis[k]) @ normal[k]) < 1e-9
     np.testing.assert_allclose(np.degrees(rotations.rotation_angle(out, tipped)), 30.0, atol=1e-6)
     np.testing.assert_allclose(np.degrees(rotations.rotation_angle(out, flat)), 0.0, atol=1e-5)
+
+
+def test_finishing_geometry_is_computed_once_per_mesh(ground_truth):
+    from genhoi_core.stages.finishing import mesh_geometry, rest_geometry
+
+    mesh = ground_truth.object_mesh
+    first = mesh_geometry(mesh)
+    assert mesh_geometry(mesh) is first  # every candidate and every re-finish shares it
+    np.testing.assert_array_equal(first.rest.tilt, rest_geometry(mesh).tilt)
+    assert np.abs(first.sdf(np.asarray(mesh.vertices)[:50])).max() < 0.02  # ~0 on the surface (cell ~1 cm)

@@ -332,11 +332,13 @@ COACD_PARAMS = {"threshold": COACD_THRESHOLD, "max_ch_vertex": COACD_MAX_HULL_VE
                 "preprocess_resolution": 30, "resolution": 1000, "mcts_nodes": 10, "mcts_iterations": 60,
                 "mcts_max_depth": 2, "seed": 0}
 COACD_TIMEOUT_S = 300.0  # the reference decomposition's limit
-# The default ("auto") decomposition gives CoACD at most DECOMPOSITION_BUDGET_S of wall
-# time per new mesh; meanwhile the axis split (axis_split.py, 0.1-1 s) is computed in
-# this process and is used when CoACD has not finished (or failed). Either result is
-# cached, so the budget is paid once per mesh.
-DECOMPOSITION_BUDGET_S = 1.0  # s of wall time CoACD may take for a new concave mesh (the split runs meanwhile)
+# The "auto" decomposition may give CoACD up to a budget of wall time per new mesh;
+# meanwhile the axis split (axis_split.py, 0.1-1 s) is computed in this process and is
+# used when CoACD has not finished (or failed). Either result is cached. The default
+# budget is 0 (the split alone): with 1 s CoACD finished for 1 of 28 concave meshes in
+# benchmarks/bench_decomposition.py, whose verdicts are the same with the split alone,
+# and the child process took a core for that second while the pipeline was generating.
+DECOMPOSITION_BUDGET_S = 0.0  # s of wall time CoACD may take for a new concave mesh (the split runs meanwhile)
 DECOMPOSITION_METHODS = ("auto", "reference", "axis_split")
 
 
@@ -406,9 +408,12 @@ def _axis_split(vertices: np.ndarray, faces: np.ndarray, max_hulls: int, closed:
 
 def _auto_decomposition(vertices: np.ndarray, faces: np.ndarray, max_hulls: int, budget_s: float,
                         closed: bool) -> tuple[list[np.ndarray], str]:
-    """Bounded CoACD in a child process, racing the axis split computed here meanwhile."""
+    """Bounded CoACD in a child process, racing the axis split computed here meanwhile; the split
+    alone when the budget is 0."""
     import time
 
+    if budget_s <= 0:
+        return _axis_split(vertices, faces, max_hulls, closed), "axis_split"
     deadline = time.monotonic() + budget_s
     with tempfile.TemporaryDirectory(prefix="genhoi-coacd-") as tmp:
         proc = _start_coacd(vertices, faces, dict(COACD_PARAMS, max_convex_hull=int(max_hulls)), Path(tmp))
@@ -455,9 +460,9 @@ def convex_decomposition(mesh, *, max_hulls: int = DEFAULT_MAX_HULLS, method: st
     A closed mesh whose volume is at least CONVEX_VOLUME_RATIO of its hull's is
     used as one hull ("convex"). Otherwise, by ``method``:
 
-    * ``"auto"`` (default): CoACD with COACD_PARAMS in a child process, given
-      ``budget_s`` seconds; meanwhile the axis split (``axis_split.py``) is computed,
-      and it is the answer when CoACD is late or fails ("coacd" or "axis_split");
+    * ``"auto"`` (default): the axis split (``axis_split.py``); with ``budget_s`` > 0,
+      CoACD with COACD_PARAMS races it in a child process for that many seconds and
+      wins when it finishes in time ("coacd" or "axis_split");
     * ``"reference"``: CoACD with COACD_PARAMS and up to COACD_TIMEOUT_S (the
       decomposition of genhoi 0.1; "coacd"), the convex hull with a warning if it
       fails ("convex_hull_fallback");

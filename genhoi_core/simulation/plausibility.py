@@ -510,6 +510,19 @@ def check_plausibility(seq, *, thresholds: PlausibilityThresholds | None = None,
                                          settings=settings)[0]
 
 
+def prepare_object(mesh, *, settings: SimSettings | None = None) -> None:
+    """Compute and cache what :func:`check_plausibility` needs of ``mesh`` with ``settings``: its convex
+    decomposition and mass properties (0.1-1 s for a new concave mesh, nothing when cached). The
+    pipeline calls it in the background while a sequence is being generated.
+
+    Raises:
+        GenHOIError: an unusable mesh (the check itself would raise the same).
+    """
+    settings = settings or SimSettings()
+    sim_model.object_physics(mesh, density_kg_m3=settings.density_kg_m3, max_hulls=int(settings.max_convex_hulls),
+                             decomposition=settings.decomposition)
+
+
 def check_plausibility_with_trace(seq, *, thresholds: PlausibilityThresholds | None = None, dynamic: bool = True,
                                   mesh=None, settings: SimSettings | None = None
                                   ) -> tuple[PlausibilityReport, SimTrace]:

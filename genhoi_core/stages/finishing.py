@@ -35,6 +35,8 @@ Lengths in metres, times in frames.
 from __future__ import annotations
 
 import dataclasses
+import threading
+from collections import OrderedDict
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -208,6 +210,42 @@ def rest_geometry(mesh) -> RestGeometry:
             pass
     z = vertices @ tilt[2]
     return RestGeometry(tilt=tilt, origin_height=float(-z.min() + _REST_LIFT), half_height=float((z.max() - z.min()) / 2))
+
+
+_MESH_CACHE_SIZE = 32  # meshes whose finishing geometry is kept in memory (keyed by sha256)
+_mesh_cache: "OrderedDict[str, MeshGeometry]" = OrderedDict()
+_mesh_lock = threading.Lock()
+
+
+@dataclass(frozen=True)
+class MeshGeometry:
+    """What finishing needs of one object mesh, computed once per mesh and shared by every candidate."""
+
+    rest: RestGeometry
+    tmesh: object  # trimesh.Trimesh, read only; its ray and nearest-point indexes are built once
+    sdf: GridSDF
+
+
+def mesh_geometry(mesh) -> MeshGeometry:
+    """The :class:`MeshGeometry` of ``mesh`` (an ObjectMesh), cached by its sha256.
+
+    A new mesh costs 0.1-2 s here (the sampled SDF, the stable rest pose, the triangle tree);
+    the pipeline calls this in the background while stages 1-2 run.
+    """
+    key = mesh.sha256
+    with _mesh_lock:
+        cached = _mesh_cache.get(key)
+        if cached is not None:
+            _mesh_cache.move_to_end(key)
+            return cached
+    tmesh = mesh.to_trimesh()
+    tmesh.nearest.on_surface(np.zeros((1, 3)))  # builds the triangle tree now, not inside a candidate
+    cached = MeshGeometry(rest=rest_geometry(mesh), tmesh=tmesh, sdf=grid_sdf_of(mesh))
+    with _mesh_lock:
+        _mesh_cache[key] = cached
+        while len(_mesh_cache) > _MESH_CACHE_SIZE:
+            _mesh_cache.popitem(last=False)
+    return cached
 
 
 def _yaw_of(rot: np.ndarray) -> np.ndarray:
@@ -497,9 +535,8 @@ def _finish_once(seq: HOISequence, mesh, config: FinishingConfig, modes: dict[in
     joints, global_rot = _pose(root, local_rot, offsets)
 
     # 2.-3. Phases and the resting pose.
-    rest = rest_geometry(mesh)
-    tmesh = mesh.to_trimesh()
-    sdf = grid_sdf_of(mesh)
+    geometry = mesh_geometry(mesh)
+    rest, tmesh, sdf = geometry.rest, geometry.tmesh, geometry.sdf
     phases = contact_phases(seq.contacts, config)
     net_pos = np.asarray(seq.object_pos, np.float64)
     net_rot = np.asarray(seq.object_rot, np.float64)

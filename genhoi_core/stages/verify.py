@@ -77,6 +77,13 @@ def choose(candidates: list[CandidateResult]) -> CandidateResult:
     return best
 
 
+def prepare(mesh) -> None:
+    """Build and cache the MuJoCo object model that :func:`verify_candidates` will check ``mesh`` with."""
+    from genhoi_core.simulation import prepare_object
+
+    prepare_object(mesh)
+
+
 def verify_candidates(sequences: list[HOISequence], *, mesh=None, thresholds=None, check=None, compliance=None
                       ) -> list[CandidateResult]:
     """Check every sequence in MuJoCo and return them as scored candidates (none chosen yet).
