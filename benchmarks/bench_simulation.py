@@ -12,7 +12,7 @@ when it is importable, and always a scripted "raise the box" sequence (arms
 forward, box held between the palms, arms pitch up over 4 s) with a box and
 with a concave object (CoACD decomposition).
 
-    .venv/bin/python benchmarks/bench_simulation.py [--repeats 5]
+    .venv/bin/python benchmarks/bench_simulation.py [--repeats 5] [--profile-steps] [--compare-timestep 0.00833]
 """
 
 from __future__ import annotations
@@ -32,7 +32,8 @@ from genhoi_core import body, rotations, skeleton  # noqa: E402
 from genhoi_core.sequence import HOISequence  # noqa: E402
 from genhoi_core.simulation import check_plausibility_with_trace, model as sim_model  # noqa: E402
 
-TARGET_REALTIME_FACTOR = 50.0
+TARGET_REALTIME_FACTOR = 50.0  # x real time, the first simulation issue's target
+FAST_TARGET_REALTIME_FACTOR = 300.0  # x real time, issue 17's target for the warm check
 
 
 def _mesh(tm):
@@ -111,9 +112,62 @@ def bench(name: str, seq: HOISequence, repeats: int) -> float:
     return duration / full_wall, duration / full_cpu
 
 
+def step_profile(name: str, seq: HOISequence) -> None:
+    """MuJoCo's own timers (MjData.timer) over one dynamic pass: where each mj_step's time goes."""
+    import mujoco
+
+    from genhoi_core.simulation import plausibility as P
+
+    th, settings = P.PlausibilityThresholds(), P.SimSettings()
+    sim = sim_model.build_model(seq, timestep=settings.max_timestep_s)
+    human, obj = sim_model.human_pose_arrays(seq), P._object_trajectory(seq)
+    P._dynamic_pass(sim, seq, human, obj, th, settings, P._kinematic_pass(sim, seq, human, obj, th))
+    timer = sim.data.timer
+    steps = timer[mujoco.mjtTimer.mjTIMER_STEP].number
+    parts = ", ".join(f"{label} {timer[t].duration / steps * 1e6:.1f} us" for label, t in (
+        ("collision", mujoco.mjtTimer.mjTIMER_POS_COLLISION), ("constraint build", mujoco.mjtTimer.mjTIMER_POS_MAKE),
+        ("solver", mujoco.mjtTimer.mjTIMER_CONSTRAINT), ("kinematics", mujoco.mjtTimer.mjTIMER_POS_KINEMATICS)))
+    print(f"   {name}: {steps} mj_step, {timer[mujoco.mjtTimer.mjTIMER_STEP].duration / steps * 1e6:.1f} us each "
+          f"({parts}); stepping alone {timer[mujoco.mjtTimer.mjTIMER_STEP].duration * 1000:.1f} ms = "
+          f"{seq.duration_s / timer[mujoco.mjtTimer.mjTIMER_STEP].duration:.0f}x real time at most")
+
+
+def compare_timestep(timestep_s: float, count: int) -> None:
+    """The check with a coarser physics step (the grasp weld's time constant raised to two steps,
+    MuJoCo's minimum) against the default, on generator sequences: time and what changes."""
+    from genhoi_core.data.generator import generate_sequence
+    from genhoi_core.simulation import SimSettings
+
+    default = SimSettings()
+    coarse = SimSettings(max_timestep_s=timestep_s,
+                         grasp_solref=(max(default.grasp_solref[0], 2 * timestep_s), default.grasp_solref[1]))
+    times = {"default": [], "coarse": []}
+    flips, moved = 0, []
+    for seed in range(count):
+        seq = generate_sequence(seed)
+        reports = {}
+        for label, settings in (("default", default), ("coarse", coarse)):
+            check_plausibility_with_trace(seq, settings=settings)  # warm
+            report, trace = check_plausibility_with_trace(seq, settings=settings)
+            times[label].append(trace.timings_s["dynamic"])
+            reports[label] = report
+        flips += reports["default"].plausible != reports["coarse"].plausible
+        moved.append(abs(reports["default"].tracking_position_error_mean_cm
+                         - reports["coarse"].tracking_position_error_mean_cm))
+    print(f"\n== physics step {timestep_s * 1000:.2f} ms (weld time constant {coarse.grasp_solref[0]:g} s) against "
+          f"{default.max_timestep_s * 1000:.2f} ms, {count} generator sequences: dynamic pass median "
+          f"{statistics.median(times['coarse']) * 1000:.1f} ms against {statistics.median(times['default']) * 1000:.1f}"
+          f" ms; verdicts that change: {flips}; mean tracking error moves by up to {max(moved):.2f} cm "
+          f"(median {statistics.median(moved):.2f} cm)")
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=5)
+    parser.add_argument("--profile-steps", action="store_true", help="also print MuJoCo's per-step timers")
+    parser.add_argument("--compare-timestep", type=float, default=None, metavar="S",
+                        help="also compare the check with a physics step of S seconds on generator sequences")
+    parser.add_argument("--compare-count", type=int, default=12, help="sequences for --compare-timestep")
     args = parser.parse_args(argv)
     factors = {}
     try:
@@ -125,12 +179,21 @@ def main(argv=None) -> int:
                                                            generate_sequence(0), args.repeats)
     factors["raise the box"] = bench("raise the box", raise_box_sequence("box"), args.repeats)
     factors["raise the U-tray (CoACD)"] = bench("raise the U-tray (CoACD)", raise_box_sequence("tray"), args.repeats)
+    if args.profile_steps:
+        print("\nper-step MuJoCo timers (one dynamic pass each):")
+        if "synthetic ground truth (seed 0)" in factors:
+            step_profile("synthetic ground truth (seed 0)", generate_sequence(0))
+        step_profile("raise the box", raise_box_sequence("box"))
+    if args.compare_timestep is not None:
+        compare_timestep(args.compare_timestep, args.compare_count)
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
     print(f"\ntarget >= {TARGET_REALTIME_FACTOR:g}x real time (full check; {os.cpu_count()} CPUs, load average "
           f"{load:.1f} -- wall time inflates when other processes share the cores, CPU time much less):")
     for name, (wall, cpu) in factors.items():
         print(f"   {name}: wall {wall:.1f}x {'OK' if wall >= TARGET_REALTIME_FACTOR else 'BELOW TARGET'}, "
-              f"CPU {cpu:.1f}x {'OK' if cpu >= TARGET_REALTIME_FACTOR else 'BELOW TARGET'}")
+              f"CPU {cpu:.1f}x {'OK' if cpu >= TARGET_REALTIME_FACTOR else 'BELOW TARGET'}; "
+              f"issue 17's {FAST_TARGET_REALTIME_FACTOR:g}x (wall): "
+              f"{'met' if wall >= FAST_TARGET_REALTIME_FACTOR else 'not met'}")
     return 0
 
 

@@ -58,6 +58,15 @@ def test_contact_rule_with_the_mesh_sdf(sample):
         assert np.all((d > 0.02) & (d < 0.045)), (inter, seed, d)
 
 
+def test_reaching_low_squats_instead_of_folding(sample):
+    """The head stays above the pelvis in every frame, and a squat keeps it well above in most
+    sequences: before the planner's head-clearance cost, 65 of 100 seeds had the torso flat
+    (head within 10 cm of the pelvis height) at some frame."""
+    clearance = np.array([(seq.joints[:, 15, 2] - seq.joints[:, 0, 2]).min() for *_, seq, _ in sample])
+    assert clearance.min() > 0.0
+    assert np.mean(clearance >= 0.15) >= 0.8, np.round(clearance, 3)
+
+
 def test_object_rests_on_the_floor_when_not_held(sample):
     for inter, seed, split, seq, c in sample:
         assert c["float_max"] < 0.01, (inter, seed, c)
@@ -137,26 +146,27 @@ def test_bad_arguments():
         generate_sequence(-1)
 
 
-# Values recorded before the interaction scripts moved into one module per type
-# (genhoi_core/data/types/); the move must not change a single sequence.
+# Values recorded when the posture planner started to squat before folding (2026-12-19; before,
+# these pinned the move of the interaction scripts into one module per type): any change to a
+# single sequence of the generator shows here.
 _REGRESSION = [
     ("lift_put_down", 0, "seen", "ball_07", "Lift the ball with both hands and put it back down.",
-     [0.152701, 1.338255, 0.152188], [-0.277433, 0.981726, 0.729718]),
+     [0.152701, 1.338255, 0.152188], [-0.293412, 0.969066, 0.532857]),
     ("lift_carry", 101, "unseen", "stool_11", "Lift the stool and carry it while turning right and put it down.",
      [1.884472, 0.736593, 0.478561], [1.473765, -0.794547, 0.819069]),
     ("push", 2, "seen", "chair_01", "Push the chair forward.",
      [-1.123327, -0.617597, 0.439038], [-0.53937, 0.80231, 0.730984]),
     ("pull", 203, "cross_dataset", "pb_random_219", "Drag the object backwards.",
-     [0.931844, -1.497894, 0.175402], [1.034252, -1.570902, 0.504161]),
+     [0.931844, -1.497894, 0.175402], [1.087348, -1.608755, 0.254161]),
     ("pick_place", 4, "seen", "ball_11", "Pick up the ball with your left hand and place it in front of you.",
-     [0.04141, 1.030492, 0.142024], [0.250447, 1.783, 0.939204]),
+     [0.04141, 1.030492, 0.142024], [0.272901, 1.826746, 0.743635]),
     ("rotate", 105, "unseen", "stool_07", "Rotate the stool to the right on the floor.",
-     [0.336613, -0.643915, 0.384899], [0.550412, -1.105171, 0.908821]),
+     [0.68636, -1.23703, 0.384899], [1.165658, -1.523718, 0.563854]),
 ]
 
 
 @pytest.mark.parametrize("inter, seed, split, name, text, obj_end, pelvis_60", _REGRESSION)
-def test_same_sequences_as_before_the_type_registry(inter, seed, split, name, text, obj_end, pelvis_60):
+def test_same_sequences_as_recorded(inter, seed, split, name, text, obj_end, pelvis_60):
     seq = generate_sequence(seed, interaction=inter, split=split)
     assert seq.metadata["object_name"] == name and seq.text == text
     np.testing.assert_allclose(seq.object_pos[-1], obj_end, atol=2e-6)

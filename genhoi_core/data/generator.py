@@ -61,9 +61,9 @@ def _jsonable(value):
     return value
 
 
-def _attempt(obj, interaction, sub, T, *, scripts=None):
+def _attempt(obj, interaction, sub, T, *, scripts=None, upright: bool = True):
     """Draw a body, script ``interaction`` (the registered type's script, or ``scripts[interaction]``),
-    solve and check it.
+    solve and check it; ``upright`` keeps the head well above the pelvis (motion.plan_posture).
 
     Raises PlanError when a rule fails; static poses (static_poses.py) pass their own scripts.
     """
@@ -71,7 +71,7 @@ def _attempt(obj, interaction, sub, T, *, scripts=None):
     limbs = M.Limbs.from_offsets(shape.offsets())
     make = scripts[interaction] if scripts is not None else get_type(interaction).script
     script = make(obj, limbs, sub, T)
-    exe = execute(script, limbs, sub, obj)
+    exe = execute(script, limbs, sub, obj, upright=upright)
     if exe.max_contact_error > MAX_CONTACT_ERROR:
         raise PlanError(f"hand misses its contact target by {exe.max_contact_error:.3f} m")
     held = exe.in_contact
@@ -137,18 +137,26 @@ def generate_sequence(seed: int, *, interaction: str | None = None, obj=None, sp
         fallbacks = tuple(i for i in choices if i != inter)
     if fixed and inter not in obj.interactions:
         raise GenerationError(f"{obj.name} does not support {inter!r}; it supports {obj.interactions}")
-    for k, inter_k in [(k, inter) for k in range(MAX_OBJECTS if not fixed else 1)] + \
-            [(MAX_OBJECTS + j, i) for j, i in enumerate(fallbacks)]:
-        obj_k = obj if fixed else O.sample_object(split, rng, interaction=inter_k)
-        for attempt in range(ATTEMPTS_PER_OBJECT if not fixed else 3 * ATTEMPTS_PER_OBJECT):
-            sub = np.random.default_rng([seed, k, attempt])
-            try:
-                shape, limbs, script, exe = _attempt(obj_k, inter_k, sub, T30)
-            except PlanError as err:
-                last_err = err
-                continue
-            return _build(seed, split if not fixed else obj_k.split, obj_k, inter_k, shape, limbs, script, exe,
-                          sub, num_frames, fps, attempt=k * 100 + attempt)
+    objects: dict[int, object] = {}
+    drawn = [(k, inter) for k in range(MAX_OBJECTS if not fixed else 1)]
+    others = [(MAX_OBJECTS + j, i) for j, i in enumerate(fallbacks)]
+    # Every object and attempt of a type first with an upright torso (a squat), and only if none
+    # realises it, with the torso free to fold (docs/data.md); then the fallback types alike.
+    for group in (drawn, others):
+        for upright in (True, False):
+            for k, inter_k in group:
+                if k not in objects:  # drawn once per k, in order, whichever pass asks first
+                    objects[k] = obj if fixed else O.sample_object(split, rng, interaction=inter_k)
+                obj_k = objects[k]
+                for attempt in range(ATTEMPTS_PER_OBJECT if not fixed else 3 * ATTEMPTS_PER_OBJECT):
+                    sub = np.random.default_rng([seed, k, attempt])
+                    try:
+                        shape, limbs, script, exe = _attempt(obj_k, inter_k, sub, T30, upright=upright)
+                    except PlanError as err:
+                        last_err = err
+                        continue
+                    return _build(seed, split if not fixed else obj_k.split, obj_k, inter_k, shape, limbs, script,
+                                  exe, sub, num_frames, fps, attempt=k * 100 + attempt + (0 if upright else 50))
     raise GenerationError(f"could not generate {inter or 'an interaction'} (seed {seed}): {last_err}")
 
 

@@ -730,7 +730,8 @@ def _clear_free_arms(script: Script, limbs: M.Limbs, obj: LibraryObject, pose: M
     return pose
 
 
-def execute(script: Script, limbs: M.Limbs, rng, obj: LibraryObject | None = None) -> Execution:
+def execute(script: Script, limbs: M.Limbs, rng, obj: LibraryObject | None = None, *,
+            upright: bool = True) -> Execution:
     T = len(script.yaw)
     t = np.arange(T, dtype=np.float64)
     hand_pos = np.zeros((T, 2, 3))
@@ -758,7 +759,7 @@ def execute(script: Script, limbs: M.Limbs, rng, obj: LibraryObject | None = Non
     wrist_goal = M.wrist_from_hand(limbs, hand_pos, hand_rot)
     active = weight > 0.2
     drop, bend, feasible = M.plan_posture(limbs, script.root_xy, script.yaw, wrist_goal, active,
-                                          obstacle=_obstacle(script, obj))
+                                          obstacle=_obstacle(script, obj), upright=upright)
     if not feasible.all():
         raise PlanError(f"no posture reaches the hand targets at {int((~feasible).sum())} frames")
     feet = M.plan_gait(limbs, script.root_xy, script.yaw, script.walk_segments, rng)

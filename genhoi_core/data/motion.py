@@ -586,8 +586,24 @@ def _axis_angle(axis: np.ndarray, angle: np.ndarray) -> np.ndarray:
 
 # --- posture planning ----------------------------------------------------------------------
 
-_DROPS = np.linspace(0.0, 0.55, 12)
+_DROPS = np.linspace(0.0, 0.65, 14)
 _BENDS = np.radians(np.linspace(0.0, 110.0, 23))
+# Reaching low, people squat before they fold: a posture whose head joint is less than
+# _HEAD_CLEARANCE_M above the pelvis costs _HEAD_CLEARANCE_COST per metre short of it
+# (a 0.35 m squat costs 1), so the planner bends the knees and keeps the torso up unless
+# only a fold reaches the target.
+_HEAD_CLEARANCE_M = 0.30  # metres, head joint above the pelvis joint
+_HEAD_CLEARANCE_COST = 40.0  # cost per metre below _HEAD_CLEARANCE_M
+_OBSTACLE_COST = 60.0  # cost per metre of knees, thighs, chest or head inside the object
+
+
+def _head_above_pelvis(offsets: np.ndarray, bend: np.ndarray) -> np.ndarray:
+    """Height (m) of the head joint above the pelvis for trunk bends ``bend`` (G,), as solve_pose poses them."""
+    pr, s1, s2, s3 = torso_rotations(np.zeros_like(bend), bend)
+    up = lambda r, v: np.einsum("...j,j->...", r[..., 2, :], v)  # noqa: E731 - z of r @ v
+    head_rot = s3 @ rot_y(-0.35 * bend)
+    return (up(pr, offsets[3]) + up(s1, offsets[6]) + up(s2, offsets[9]) + up(s3, offsets[12])
+            + up(head_rot, offsets[15]))
 
 
 def _posture_probes(limbs: Limbs, D, B, pelvis, pr, s1, s2, s3):
@@ -613,13 +629,14 @@ def _posture_probes(limbs: Limbs, D, B, pelvis, pr, s1, s2, s3):
 
 
 def plan_posture(limbs: Limbs, root_xy, yaw, wrist_goal, active, *, smooth_sigma: float = 3.0,
-                 rest_bend: float = 0.0, obstacle=None, stride: int = 2):
+                 rest_bend: float = 0.0, obstacle=None, stride: int = 2, upright: bool = True):
     """Per-frame squat depth and trunk bend that bring the shoulders within reach of the wrist goals.
 
     wrist_goal: (T, 2, 3); active: (T, 2) bool, hands that must reach. Returns
     (drop (T,), bend (T,), feasible (T,) bool). The cheapest grid posture (least
     bend/squat with comfortable reach, penalised where knees/thighs/chest/head
-    would enter the object via ``obstacle``) is chosen on every ``stride``-th
+    would enter the object via ``obstacle``, and with ``upright`` where the head would
+    come within _HEAD_CLEARANCE_M of the pelvis height) is chosen on every ``stride``-th
     active frame, interpolated between them, and smoothed in time.
     """
     T = len(yaw)
@@ -649,7 +666,8 @@ def plan_posture(limbs: Limbs, root_xy, yaw, wrist_goal, active, *, smooth_sigma
     ratio = np.linalg.norm(wrist_goal[sel][:, None] - sh, axis=-1) / limbs.arm_length  # (n, G, 2)
     ok = ((ratio <= PLAN_ARM_REACH) & (ratio >= 0.3)) | ~act_s[:, None, :]
     feasible_g = ok.all(-1)
-    cost = (D / 0.35 + np.abs(B - rest_bend))[None] + np.where(
+    fold = np.maximum(_HEAD_CLEARANCE_M - _head_above_pelvis(limbs.offsets, B), 0.0) if upright else 0.0 * B
+    cost = (D / 0.35 + np.abs(B - rest_bend) + _HEAD_CLEARANCE_COST * fold)[None] + np.where(
         act_s[:, None, :], np.maximum(ratio - 0.82, 0) * 8 + np.maximum(0.5 - ratio, 0) * 4, 0).sum(-1)
     if obstacle is not None:
         # obstacle(frames, points (F, N, 3) world) -> signed distances (F, N)
@@ -663,7 +681,7 @@ def plan_posture(limbs: Limbs, root_xy, yaw, wrist_goal, active, *, smooth_sigma
         pw[..., 2] = probes[..., 2]
         sd = obstacle(sel[sub], pw.reshape(len(sub), -1, 3)).reshape(len(sub), len(D), K)
         depth = np.maximum(radii - 0.015 - sd, 0.0).max(-1)  # (len(sub), G)
-        cost = cost + 60.0 * depth[np.minimum(np.arange(n) // 2, len(sub) - 1)]
+        cost = cost + _OBSTACLE_COST * depth[np.minimum(np.arange(n) // 2, len(sub) - 1)]
     cost = np.where(feasible_g, cost, np.inf)
     best = np.argmin(cost, axis=1)
     feas_s = np.isfinite(cost[np.arange(n), best])
