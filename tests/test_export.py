@@ -182,7 +182,22 @@ def test_shipped_urdf_is_up_to_date():
     shipped = REPO / "sim" / "genhoi_human.urdf"
     if not shipped.is_file():
         pytest.skip("sim/genhoi_human.urdf not generated yet (run scripts/make_urdf.py)")
-    assert shipped.read_text() == ros_layout.urdf_xml(), "stale URDF: run scripts/make_urdf.py"
+    # Same elements and attributes; numbers equal to 1e-12 (relative): angles computed with atan2
+    # and hypot may differ in the last bit from one CPU's libm to another's.
+    def tokens(element):
+        return [(e.tag, k, v.split()) for e in element.iter() for k, v in sorted(e.attrib.items())]
+
+    def same(a: str, b: str) -> bool:
+        try:
+            return math.isclose(float(a), float(b), rel_tol=1e-12, abs_tol=1e-15)
+        except ValueError:
+            return a == b
+
+    old, new = tokens(ET.fromstring(shipped.read_text())), tokens(ET.fromstring(ros_layout.urdf_xml()))
+    assert len(old) == len(new), "stale URDF: run scripts/make_urdf.py"
+    for (tag_a, key_a, va), (tag_b, key_b, vb) in zip(old, new):
+        assert (tag_a, key_a, len(va)) == (tag_b, key_b, len(vb)) and all(map(same, va, vb)), \
+            f"stale URDF ({tag_a} {key_a}: {va} vs {vb}): run scripts/make_urdf.py"
 
 
 # ------------------------------------------------------------------ markers

@@ -291,3 +291,35 @@ def test_finishing_geometry_is_computed_once_per_mesh(ground_truth):
     assert mesh_geometry(mesh) is first  # every candidate and every re-finish shares it
     np.testing.assert_array_equal(first.rest.tilt, rest_geometry(mesh).tilt)
     assert np.abs(first.sdf(np.asarray(mesh.vertices)[:50])).max() < 0.02  # ~0 on the surface (cell ~1 cm)
+
+
+def test_a_trunk_folded_below_the_pelvis_is_pitched_back_and_the_rest_stays(ground_truth):
+    """ContactDM's fold (head lower than the pelvis) is undone at spine1: legs, pelvis and the
+    frames away from the fold are unchanged, and finish() returns no head below the pelvis."""
+    import dataclasses
+
+    from genhoi_core.metrics.physical import head_below_pelvis_frames
+    from genhoi_core.stages.finishing import _pose, unfolded
+
+    seq = ground_truth
+    local = rotations.rot6d_to_matrix(seq.local_rot6d.astype(np.float64))
+    root, offsets = seq.root_pos.astype(np.float64), seq.rest_offsets.astype(np.float64)
+    _, global_rot = _pose(root, local, offsets)
+    fold = np.zeros(seq.num_frames)
+    fold[40:80] = np.radians(100.0) * np.sin(np.linspace(0.0, np.pi, 40))  # forward, down to 100 deg
+    folded = local.copy()
+    for t in np.flatnonzero(fold):
+        pelvis = global_rot[t, 0]
+        heading = pelvis[:, 0] * [1.0, 1.0, 0.0]
+        turn = rotations.axis_angle_to_matrix(np.cross([0.0, 0.0, 1.0], heading / np.linalg.norm(heading)) * fold[t])
+        folded[t, 3] = pelvis.T @ turn @ pelvis @ local[t, 3]
+    before, _ = _pose(root, folded, offsets)
+    assert head_below_pelvis_frames(before) >= 20
+    after, _ = _pose(root, unfolded(root, folded, offsets), offsets)
+    assert (after[:, 15, 2] - after[:, 0, 2]).min() >= 0.02 - 1e-9
+    legs = [0, 1, 2, 4, 5, 7, 8, 10, 11]
+    np.testing.assert_allclose(after[:, legs], before[:, legs], atol=1e-9)
+    np.testing.assert_allclose(after[:30], before[:30], atol=1e-9)  # well before the fold: untouched
+    finished = finish(dataclasses.replace(seq, local_rot6d=rotations.matrix_to_rot6d(folded).astype(np.float32),
+                                          joints=before.astype(np.float32)))
+    assert head_below_pelvis_frames(finished.joints) == 0

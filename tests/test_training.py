@@ -53,6 +53,11 @@ def _contactdm_dataset(data_dir, config):
     return _build_dataset(data_dir, config, DistContext(), None)[1]
 
 
+def _assert_same_weights(a, b):
+    sa, sb = a.state_dict(), b.state_dict()
+    assert sa.keys() == sb.keys() and all(torch.equal(sa[k], sb[k]) for k in sa)
+
+
 def _denoise(model, batch):
     """Deterministic ContactDM output on a batch (eval mode, fixed x_t and t)."""
     from genhoi_core.training.contactdm import ContactDMLoss
@@ -136,10 +141,14 @@ def test_contactdm_checkpoint_round_trip(data_dir, tmp_path):
     dataset = _contactdm_dataset(data_dir, tiny_cdm())
     assert torch.equal(extras["normalizer"].mean, dataset.normalizer.mean)
     batch = _batch(dataset)
-    assert torch.equal(_denoise(model, batch), _denoise(result.ema.ema_model, batch))
+    # The weights come back bit for bit; the outputs to float32 rounding only, since the CPU's
+    # matmul kernels may take another path for tensors loaded from a file (8e-7 seen).
+    _assert_same_weights(model, result.ema.ema_model)
+    torch.testing.assert_close(_denoise(model, batch), _denoise(result.ema.ema_model, batch), rtol=1e-5, atol=1e-5)
     raw, _, raw_extras = load_model(out / "model.safetensors", kind="contactdm", use_ema=False)
     assert not raw_extras["ema"]
-    assert torch.equal(_denoise(raw, batch), _denoise(result.model, batch))
+    _assert_same_weights(raw, result.model)
+    torch.testing.assert_close(_denoise(raw, batch), _denoise(result.model, batch), rtol=1e-5, atol=1e-5)
 
 
 def test_anchornet_train_and_load(data_dir, tmp_path):

@@ -66,6 +66,12 @@ _MIN_HAND_SPAN = 0.1  # m; two holding hands at least this far apart define the 
 _PATH_MEDIAN_FRAMES = 5  # frames; window of the running median over ContactDM's object path
 _MIN_ELBOW_SWIVEL = 0.02  # m; an elbow this far off the shoulder-wrist line keeps its own bend direction
 _ARM_DEPTH_OK = 0.01  # m; a grasp whose arm capsules go no deeper than this into the object is kept as it is
+_MIN_HEAD_ABOVE_PELVIS = 0.02  # m; the head joint is kept at least this far above the pelvis joint
+_UNFOLD_WINDOW = 9  # frames; the trunk correction's smooth envelope
+_UNFOLD_ITERATIONS = 3
+_HEAD = skeleton.joint_index("head")
+_SPINE1 = skeleton.joint_index("spine1")
+_PELVIS = skeleton.joint_index("pelvis")
 
 
 class FinishingError(GenHOIError):
@@ -361,6 +367,34 @@ def _running_median(values: np.ndarray, window: int = _PATH_MEDIAN_FRAMES) -> np
     return np.median(np.lib.stride_tricks.sliding_window_view(padded, window, axis=0), axis=-1)
 
 
+def unfolded(root: np.ndarray, local_rot: np.ndarray, offsets: np.ndarray) -> np.ndarray:
+    """``local_rot`` with the trunk pitched back wherever the head joint would come within
+    _MIN_HEAD_ABOVE_PELVIS of the pelvis joint's height.
+
+    No interaction type asks for that fold (ContactDM learned it from the generator's old stoop):
+    spine1 turns about the horizontal axis across the pelvis-head line by the missing elevation,
+    as a smooth envelope in time (no seam), so the upper body pivots as one; pelvis and legs stay.
+    """
+    local_rot = local_rot.copy()
+    up = np.array([0.0, 0.0, 1.0])
+    for _ in range(_UNFOLD_ITERATIONS):  # spine1 is above the pelvis: a pass lifts the head slightly less
+        joints, global_rot = _pose(root, local_rot, offsets)
+        v = joints[:, _HEAD] - joints[:, _PELVIS]
+        length = np.maximum(np.linalg.norm(v, axis=1), 1e-9)
+        missing = np.arcsin(np.clip(_MIN_HEAD_ABOVE_PELVIS / length, -1.0, 1.0)) \
+            - np.arcsin(np.clip(v[:, 2] / length, -1.0, 1.0))
+        angle = _smooth_max(np.maximum(missing, 0.0), _UNFOLD_WINDOW)
+        if not (angle > 1e-6).any():
+            break
+        across = np.cross(v * [1.0, 1.0, 0.0], up)  # horizontal, perpendicular to the fold's heading
+        norm = np.linalg.norm(across, axis=1, keepdims=True)
+        across = np.where(norm > 1e-9, across / np.maximum(norm, 1e-12), 0.0)
+        turn = rotations.axis_angle_to_matrix(across * angle[:, None])  # lifts v toward +z by ``angle``
+        pelvis_rot = global_rot[:, 0]
+        local_rot[:, _SPINE1] = np.swapaxes(pelvis_rot, 1, 2) @ turn @ pelvis_rot @ local_rot[:, _SPINE1]
+    return local_rot
+
+
 def _smooth_max(values: np.ndarray, window: int) -> np.ndarray:
     """A smooth upper envelope: moving maximum then moving average over ``window`` frames."""
     return -M.erode_blur(-values, window)
@@ -528,10 +562,13 @@ def _finish_once(seq: HOISequence, mesh, config: FinishingConfig, modes: dict[in
     local_rot = rotations.rot6d_to_matrix(np.asarray(seq.local_rot6d, np.float64))
     root = np.asarray(seq.root_pos, np.float64).copy()
 
-    # 1. One body, feet above the floor.
+    # 1. One body, feet above the floor, the head above the pelvis (the hands keep their targets).
     joints, global_rot = _pose(root, local_rot, offsets)
     sink = np.maximum(0.0, -_foot_bottoms(joints, global_rot, offsets))
     root[:, 2] += _smooth_max(sink, 9)
+    joints, global_rot = _pose(root, local_rot, offsets)
+    contactdm_hands, contactdm_wrists = joints[:, list(_HANDS)], global_rot[:, list(_WRISTS)].copy()
+    local_rot = unfolded(root, local_rot, offsets)
     joints, global_rot = _pose(root, local_rot, offsets)
 
     # 2.-3. Phases and the resting pose.
@@ -543,9 +580,9 @@ def _finish_once(seq: HOISequence, mesh, config: FinishingConfig, modes: dict[in
     heading = _yaw_of(global_rot[:, 0])
     obj_pos = np.full((T, 3), np.nan)  # every frame is set below; NaN makes a missed one loud
     obj_yaw = np.full(T, np.nan)
-    hands_now = joints[:, list(_HANDS)]
+    hands_now = contactdm_hands
     hand_target = hands_now.copy()
-    hand_rot = global_rot[:, list(_WRISTS)].copy()
+    hand_rot = contactdm_wrists
     weight = np.zeros((T, 2))
     labels = np.zeros((T, 2))
     upright_z = rest.origin_height
