@@ -34,7 +34,8 @@ os.environ["GENHOI_CACHE_DIR"] = tempfile.mkdtemp(prefix="genhoi-bench-new-mesh-
 from genhoi_core.data import objects as library  # noqa: E402
 from genhoi_core.geometry.mesh import ObjectMesh  # noqa: E402
 from genhoi_core.pipeline import GenHOIPipeline  # noqa: E402
-from genhoi_core.simulation import model as sim_model  # noqa: E402
+from genhoi_core.simulation import model as sim_model, prepare_object  # noqa: E402
+from genhoi_core.stages import finishing  # noqa: E402
 
 MESHES = ("chair_00", "stool_00", "lamp_00", "pb_random_040", "pb_duck", "pb_table")
 TEXT = "lift the {noun} and put it down"
@@ -49,6 +50,17 @@ def _run(pipeline, text: str, mesh, candidates: int) -> float:
     start = time.perf_counter()
     pipeline.generate(text, mesh, seed=0, candidates=candidates)
     return time.perf_counter() - start
+
+
+def _preparation(mesh) -> tuple[float, float]:
+    """Seconds of stage 3's per-mesh work for a never-seen mesh, each part alone (the pipeline runs
+    them in a thread beside stages 1-2): finishing geometry, then the MuJoCo object model."""
+    mesh = mesh.canonicalised()[0]
+    start = time.perf_counter()
+    finishing.mesh_geometry(mesh)
+    middle = time.perf_counter()
+    prepare_object(mesh)
+    return middle - start, time.perf_counter() - middle
 
 
 def main(argv=None) -> int:
@@ -74,8 +86,11 @@ def main(argv=None) -> int:
             cached.append(_run(pipeline, text, obj.mesh, args.candidates))
         ratio = statistics.median(new) / statistics.median(cached)
         ratios.append(ratio)
+        run += 1
+        geometry_s, physics_s = _preparation(_rescaled(obj.mesh, 1.0 + 1e-6 * run))
         print(f"  {name:14s} new {statistics.median(new):6.2f} s  cached {statistics.median(cached):6.2f} s  "
-              f"ratio {ratio:4.2f}", flush=True)
+              f"ratio {ratio:4.2f}  [alone, not overlapped: finishing geometry {geometry_s:.2f} s, "
+              f"MuJoCo object {physics_s:.2f} s]", flush=True)
     median = statistics.median(ratios)
     print(f"median ratio {median:.2f} (target <= {TARGET_RATIO:g}: {'OK' if median <= TARGET_RATIO else 'NOT MET'}); "
           f"{os.cpu_count()} CPUs, load average {os.getloadavg()[0]:.1f}")

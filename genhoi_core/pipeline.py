@@ -107,7 +107,7 @@ def _frames_of(motion: HOISequence, start: int, count: int) -> HOISequence:
 
 def _prepare_stage3(mesh: ObjectMesh, *, finishing: bool, verify_physics: bool) -> threading.Thread:
     """Start computing stage 3's per-mesh data (finishing geometry, the MuJoCo convex decomposition) in
-    a thread while stages 1-2 run: a new mesh costs 0.2-3 s there that would otherwise be paid after
+    a thread while stages 1-2 run: a new mesh costs 0.1-1.9 s there that would otherwise be paid after
     the diffusion. Both are cached per mesh, so stage 3 then finds them ready."""
 
     def work():
@@ -120,7 +120,7 @@ def _prepare_stage3(mesh: ObjectMesh, *, finishing: bool, verify_physics: bool) 
             pass
 
     # Not a daemon: a thread still inside torch or trimesh when the interpreter finalises can crash
-    # it, so exit waits for it (at most the 0.2-3 s above) when a generation ended early.
+    # it, so exit waits for it (at most the seconds above) when a generation ended early.
     thread = threading.Thread(target=work, name="genhoi-stage3-mesh")
     thread.start()
     return thread

@@ -1,12 +1,14 @@
 """How far the generator's head stays above its pelvis: the lowest clearance of each sequence.
 
 .venv/bin/python scripts/posture_clearance.py --num 100 [--head-clearance-cost 0]
+.venv/bin/python scripts/posture_clearance.py --library genhoi_core/weights/motion_library.npz
 
 Generates seeds 0..NUM-1 (default split and type mix) and prints, over the sequences, the
 percentiles of the lowest head-joint height above the pelvis joint and how many fall under
 0.10 m (a torso about flat) and under 0 (head below the pelvis), overall and per type.
 ``--head-clearance-cost 0`` switches the posture planner's squat preference off
-(genhoi_core.data.motion._HEAD_CLEARANCE_COST), for comparison.
+(genhoi_core.data.motion._HEAD_CLEARANCE_COST), for comparison. ``--library`` reports the
+same figures for the motions of a motion library file instead.
 """
 
 from __future__ import annotations
@@ -16,11 +18,27 @@ from collections import defaultdict
 
 import numpy as np
 
-from genhoi_core import skeleton
+from genhoi_core import rotations, skeleton
 from genhoi_core.data import motion
 from genhoi_core.data.generator import generate_sequence
+from genhoi_core.motion_library import MotionLibrary
 
 _FLAT_M = 0.10  # head within this of the pelvis height: the torso is about flat
+
+
+def _generated(num: int):
+    for seed in range(num):
+        seq = generate_sequence(seed)
+        yield seq.metadata["interaction"], seq.joints
+
+
+def _library_motions(path: str):
+    library = MotionLibrary.load(path)
+    for i in range(len(library)):
+        local = rotations.rot6d_to_matrix(library.local_rot6d[i].astype(np.float64))
+        joints, _ = skeleton.forward_kinematics(library.root_pos[i].astype(np.float64), local,
+                                                library.rest_offsets[i].astype(np.float64))
+        yield (str(library.interactions[i]) if library.interactions is not None else "any"), joints
 
 
 def main() -> None:
@@ -28,17 +46,18 @@ def main() -> None:
     parser.add_argument("--num", type=int, default=100, help="seeds 0..NUM-1")
     parser.add_argument("--head-clearance-cost", type=float, default=None,
                         help="override the planner's cost per metre of head clearance below 0.30 m")
+    parser.add_argument("--library", default=None, help="a motion library .npz to measure instead of the generator")
     args = parser.parse_args()
     if args.head_clearance_cost is not None:
         motion._HEAD_CLEARANCE_COST = float(args.head_clearance_cost)
     lowest = defaultdict(list)
-    for seed in range(args.num):
-        seq = generate_sequence(seed)
-        clearance = seq.joints[:, skeleton.joint_index("head"), 2] - seq.joints[:, skeleton.joint_index("pelvis"), 2]
-        lowest[seq.metadata["interaction"]].append(float(clearance.min()))
+    for kind, joints in (_library_motions(args.library) if args.library else _generated(args.num)):
+        clearance = joints[:, skeleton.joint_index("head"), 2] - joints[:, skeleton.joint_index("pelvis"), 2]
+        lowest[kind].append(float(clearance.min()))
     every = np.concatenate([np.asarray(v) for v in lowest.values()])
-    print(f"{len(every)} sequences (head-clearance cost {motion._HEAD_CLEARANCE_COST:g} per m): lowest head "
-          f"above pelvis p0 {every.min():.3f} m, p10 {np.percentile(every, 10):.3f} m, median {np.median(every):.3f} m;"
+    source = args.library or f"generator, head-clearance cost {motion._HEAD_CLEARANCE_COST:g} per m"
+    print(f"{len(every)} sequences ({source}): lowest head "
+          f"above pelvis p0 {every.min():.3f} m, p5 {np.percentile(every, 5):.3f} m, p10 {np.percentile(every, 10):.3f} m, p25 {np.percentile(every, 25):.3f} m, median {np.median(every):.3f} m;"
           f" under {_FLAT_M:.2f} m: {(every < _FLAT_M).sum()}, under 0: {(every < 0).sum()}")
     for kind, values in sorted(lowest.items()):
         print(f"  {kind:15s} {len(values):3d} sequences, lowest {min(values):.3f} m, median {np.median(values):.3f} m")

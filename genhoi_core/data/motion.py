@@ -666,7 +666,7 @@ def plan_posture(limbs: Limbs, root_xy, yaw, wrist_goal, active, *, smooth_sigma
     ratio = np.linalg.norm(wrist_goal[sel][:, None] - sh, axis=-1) / limbs.arm_length  # (n, G, 2)
     ok = ((ratio <= PLAN_ARM_REACH) & (ratio >= 0.3)) | ~act_s[:, None, :]
     feasible_g = ok.all(-1)
-    fold = np.maximum(_HEAD_CLEARANCE_M - _head_above_pelvis(limbs.offsets, B), 0.0) if upright else 0.0 * B
+    fold = np.maximum(_HEAD_CLEARANCE_M - _head_above_pelvis(limbs.offsets, B), 0.0) if upright else 0.0
     cost = (D / 0.35 + np.abs(B - rest_bend) + _HEAD_CLEARANCE_COST * fold)[None] + np.where(
         act_s[:, None, :], np.maximum(ratio - 0.82, 0) * 8 + np.maximum(0.5 - ratio, 0) * 4, 0).sum(-1)
     if obstacle is not None:
