@@ -57,7 +57,9 @@ def main() -> None:
     every = np.concatenate([np.asarray(v) for v in lowest.values()])
     source = args.library or f"generator, head-clearance cost {motion._HEAD_CLEARANCE_COST:g} per m"
     print(f"{len(every)} sequences ({source}): lowest head "
-          f"above pelvis p0 {every.min():.3f} m, p5 {np.percentile(every, 5):.3f} m, p10 {np.percentile(every, 10):.3f} m, p25 {np.percentile(every, 25):.3f} m, median {np.median(every):.3f} m;"
+          f"above pelvis p0 {every.min():.3f} m, p5 {np.percentile(every, 5):.3f} m, "
+          f"p10 {np.percentile(every, 10):.3f} m, p25 {np.percentile(every, 25):.3f} m, "
+          f"median {np.median(every):.3f} m;"
           f" under {_FLAT_M:.2f} m: {(every < _FLAT_M).sum()}, under 0: {(every < 0).sum()}")
     for kind, values in sorted(lowest.items()):
         print(f"  {kind:15s} {len(values):3d} sequences, lowest {min(values):.3f} m, median {np.median(values):.3f} m")
