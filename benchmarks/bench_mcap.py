@@ -5,7 +5,10 @@ Builds every message of one ``write_mcap`` session (text, URDF, /tf_static, then
 JointState, PoseStamped, /tf and the MarkerArray) from a generated sequence, then times:
 
 * ``mcap_ros2``: its dynamic encoder (``serialize_dynamic``), the encoder genhoi used before;
-* ``genhoi cdr``: ``genhoi_core.export.cdr.compile_encoder`` (same bytes, checked here too);
+* ``genhoi cdr, lists``: ``genhoi_core.export.cdr.compile_encoder`` on the same dicts (same bytes,
+  checked here too), marker points and colours as lists of dicts, as mcap_ros2 takes them;
+* ``genhoi cdr``: the same encoder on the dicts ``write_mcap`` builds, where marker points and
+  colours are ``(n, 3)`` / ``(n, 4)`` arrays copied as one block;
 * ``write_mcap``: the whole file (message dicts + encoding + zstd chunks), for scale.
 
 Prints medians over ``--repeats`` runs (after one warm-up), the ratio to the mcap_ros2
@@ -23,6 +26,8 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+
+import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
@@ -61,6 +66,17 @@ def session_messages(seq) -> list[tuple[str, dict]]:
     return recorder.messages
 
 
+def as_dicts(value):
+    """``value`` with each (n, 3) / (n, 4) array as the list of Point / ColorRGBA dicts mcap_ros2 takes."""
+    if isinstance(value, dict):
+        return {key: as_dicts(v) for key, v in value.items()}
+    if isinstance(value, list):
+        return [as_dicts(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return [dict(zip("xyz" if value.shape[1] == 3 else "rgba", map(float, row))) for row in value]
+    return value
+
+
 def _median_s(fn, repeats: int) -> float:
     fn()
     times = []
@@ -79,12 +95,14 @@ def main(argv=None) -> int:
 
     seq = generate_sequence(0, interaction="lift_carry", split="seen")
     messages = session_messages(seq)
+    listed = [(t, as_dicts(m)) for t, m in messages]
     types = sorted({t for t, _ in messages})
     reference = {t: serialize_dynamic(t, mw.concatenated_definition(t))[t] for t in types}
     ours = {t: compile_encoder(t, mw.MSG_DEFINITIONS) for t in types}
-    mismatched = sum(reference[t](m) != ours[t](m) for t, m in messages)
+    mismatched = sum(reference[t](listed_m) != ours[t](m) for (t, m), (_, listed_m) in zip(messages, listed))
 
-    baseline = _median_s(lambda: [reference[t](m) for t, m in messages], args.repeats)
+    baseline = _median_s(lambda: [reference[t](m) for t, m in listed], args.repeats)
+    compiled_lists = _median_s(lambda: [ours[t](m) for t, m in listed], args.repeats)
     compiled = _median_s(lambda: [ours[t](m) for t, m in messages], args.repeats)
     with tempfile.TemporaryDirectory() as folder:
         whole = _median_s(lambda: mw.write_mcap(seq, Path(folder) / "s.mcap"), args.repeats)
@@ -93,6 +111,7 @@ def main(argv=None) -> int:
           f"{sum(len(ours[t](m)) for t, m in messages) / 1024:.0f} KiB of CDR; "
           f"{mismatched} of them differ from mcap_ros2's bytes")
     print(f"  mcap_ros2 encoder   {baseline:6.3f} s  (x1.00)")
+    print(f"  genhoi cdr, lists   {compiled_lists:6.3f} s  (x{compiled_lists / baseline:.2f} of mcap_ros2)")
     print(f"  genhoi cdr encoder  {compiled:6.3f} s  (x{compiled / baseline:.2f} of mcap_ros2, "
           f"{baseline / compiled:.1f}x faster)")
     print(f"  write_mcap (whole file, genhoi encoder)  {whole:6.3f} s")

@@ -16,6 +16,17 @@ from genhoi_core.export.mcap_writer import (JOINT_STATE_TYPE, MARKER_ARRAY_TYPE,
                                             STRING_TYPE, TF_TYPE, concatenated_definition)
 
 
+def _as_dicts(value):
+    """The message with each (n, 3) / (n, 4) array as the list of Point / ColorRGBA dicts mcap_ros2 takes."""
+    if isinstance(value, dict):
+        return {key: _as_dicts(v) for key, v in value.items()}
+    if isinstance(value, list):
+        return [_as_dicts(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return [dict(zip("xyz" if value.shape[1] == 3 else "rgba", map(float, row))) for row in value]
+    return value
+
+
 def _reference(type_name, definitions_text=None):
     text = definitions_text or concatenated_definition(type_name)
     return serialize_dynamic(type_name, text)[type_name]
@@ -44,9 +55,37 @@ def test_every_session_message_matches_the_reference_encoder(sequence):
     ]
     for type_name, message in messages:
         ours = compile_encoder(type_name, MSG_DEFINITIONS)(message)
-        assert ours == _reference(type_name)(message), type_name
+        assert ours == _reference(type_name)(_as_dicts(message)), type_name
+        assert ours == compile_encoder(type_name, MSG_DEFINITIONS)(_as_dicts(message)), type_name
     markers = messages[2][1]["markers"]
     assert len(markers) > 60 and len(markers[2]["points"]) == len(triangles) > 100  # the object TRIANGLE_LIST
+    assert markers[0]["points"].shape == (46, 3) and markers[0]["colors"].shape == (46, 4)
+
+
+_CLOUD_DEFINITIONS = {
+    "test_msgs/Cloud": "string name\ngeometry_msgs/Point[] points\nstd_msgs/ColorRGBA[] colors\nuint8 last",
+    "geometry_msgs/Point": MSG_DEFINITIONS["geometry_msgs/Point"],
+    "std_msgs/ColorRGBA": MSG_DEFINITIONS["std_msgs/ColorRGBA"],
+}
+_CLOUD_TEXT = "\n".join([_CLOUD_DEFINITIONS["test_msgs/Cloud"], "=" * 80, "MSG: geometry_msgs/Point",
+                         _CLOUD_DEFINITIONS["geometry_msgs/Point"], "=" * 80, "MSG: std_msgs/ColorRGBA",
+                         _CLOUD_DEFINITIONS["std_msgs/ColorRGBA"]]) + "\n"
+
+
+@pytest.mark.parametrize("name", ["", "four"])  # after the count the points start 4 bytes off, then aligned
+def test_point_arrays_give_the_bytes_of_the_dict_lists(name):
+    encode = compile_encoder("test_msgs/Cloud", _CLOUD_DEFINITIONS)
+    points = np.array([[0.1, -2.0, 3.5], [1e-9, 7.0, -0.25]])
+    colors = np.array([[0.2, 0.4, 0.6, 1.0], [1.0, 0.0, 0.5, 0.3]])
+    message = {"name": name, "points": points, "colors": colors, "last": 9}
+    assert encode(message) == _reference("test_msgs/Cloud", _CLOUD_TEXT)(_as_dicts(message))
+    assert encode({"name": name, "points": points[:0], "colors": colors[:0]}) == encode({"name": name})
+
+
+def test_point_arrays_of_another_width_are_refused():
+    encode = compile_encoder(MARKER_ARRAY_TYPE, MSG_DEFINITIONS)
+    with pytest.raises(CdrError, match=r"an \(n, 3\) array"):
+        encode({"markers": [{"points": np.zeros((2, 4))}]})
 
 
 _EDGE_DEFINITIONS = {

@@ -22,6 +22,8 @@ import re
 import struct
 from typing import Callable, NamedTuple
 
+import numpy as np
+
 from genhoi_core.errors import GenHOIError
 
 _HEADER = b"\x00\x01\x00\x00"  # CDR_LE encapsulation kind, options 0
@@ -307,8 +309,25 @@ class _Compiler:
             return element
         layout = self.numeric_layout(base)
         run = _NumericRun(layout) if layout else None
+        kinds = {kind for _, kind, _ in layout or ()}
+        # One field type throughout (Point: 3 float64, ColorRGBA: 4 float32): no padding between
+        # elements, so an (n, fields) array is the CDR payload itself.
+        dtype = np.dtype("<" + _FORMATS[kinds.pop()]) if len(kinds) == 1 and fixed is None else None
+
+        def write_array(buf: bytearray, values: np.ndarray) -> None:
+            if dtype is None or values.ndim != 2 or values.shape[1] != len(layout):
+                raise CdrError(f"a {base}[] field takes a list of messages, or an (n, {len(layout or ())}) "
+                               f"array when every field is one number type; got an array of shape {values.shape}")
+            values = values[:bound] if bound is not None else values
+            _pad(buf, 4)
+            buf.extend(struct.pack("<I", len(values)))
+            if len(values):
+                _pad(buf, dtype.itemsize)
+                buf.extend(np.ascontiguousarray(values, dtype).tobytes())
 
         def write_many(buf: bytearray, values) -> None:
+            if isinstance(values, np.ndarray):
+                return write_array(buf, values)
             values = list(values or [])
             if fixed is not None:
                 values = (values + [{}] * fixed)[:fixed]

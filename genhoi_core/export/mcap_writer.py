@@ -257,8 +257,9 @@ def write_mcap(seq, path: str | os.PathLike, *, frame_id: str = "world", topic_p
         fixed_t, fixed_q = kinematics.fixed_transforms()
         static = [_transform_dict(j.parent, j.child, t0, fixed_t[f], fixed_q[f]) for f, j in enumerate(kinematics.fixed)]
         writer.write(TF_STATIC_TOPIC, {"transforms": static}, t0)
-        for i in range(seq.num_frames):
-            t = ros_layout.frame_time_ns(i, seq.fps, t0)
+        times = [ros_layout.frame_time_ns(i, seq.fps, t0) for i in range(seq.num_frames)]
+        markers = ros_layout.marker_array_dicts(seq, times, frame_id, object_triangles=triangles)
+        for i, t in enumerate(times):
             writer.write(topics["joint_states"], ros_layout.joint_state_dict(positions[i], t), t, sequence=i)
             if has_object:
                 pose = {"header": ros_layout.header_dict(t, frame_id),
@@ -269,7 +270,6 @@ def write_mcap(seq, path: str | os.PathLike, *, frame_id: str = "world", topic_p
             if has_object:
                 transforms.append(_transform_dict(frame_id, OBJECT_FRAME, t, seq.object_pos[i], quats[i]))
             writer.write(TF_TOPIC, {"transforms": transforms}, t, sequence=i)
-            markers = ros_layout.marker_array_dict(seq, i, t, frame_id, object_triangles=triangles)
-            writer.write(topics["markers"], markers, t, sequence=i)
+            writer.write(topics["markers"], markers[i], t, sequence=i)
         writer.mcap.finish()
     return path

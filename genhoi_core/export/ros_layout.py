@@ -473,20 +473,33 @@ def capsule_markers(seq, frame: int) -> list[CapsuleMarker]:
     RViz has no capsule primitive; these three shapes draw exactly the capsule
     that MuJoCo simulates, shaded by RViz's own lighting.
     """
-    geom = capsule_geometry(seq, frame)
-    a, b = geom.ends[:, 0], geom.ends[:, 1]
+    if not -seq.num_frames <= frame < seq.num_frames:
+        raise SequenceError(f"frame {frame} out of range for a {seq.num_frames}-frame sequence")
+    return _capsule_markers_at(seq, [frame % seq.num_frames])[0]
+
+
+def _capsule_markers_at(seq, frames) -> list[list[CapsuleMarker]]:
+    """:func:`capsule_markers` of several frames, with one forward kinematics for all of them."""
+    ends = capsule_ends_world(seq, frames)  # (n, P, 2, 3)
+    a, b = ends[:, :, 0], ends[:, :, 1]
     axis = b - a
-    length = np.linalg.norm(axis, axis=1)
-    direction = np.where(length[:, None] > _MIN_CYLINDER_M, axis / np.maximum(length, 1e-12)[:, None], (0, 0, 1))
-    quats = _quat_z_to(direction)
+    length = np.linalg.norm(axis, axis=-1)
+    direction = np.where(length[..., None] > _MIN_CYLINDER_M, axis / np.maximum(length, 1e-12)[..., None], (0, 0, 1))
+    quats = _quat_z_to(direction.reshape(-1, 3)).reshape(*direction.shape[:2], 4)
+    middles = (a + b) / 2
     identity = np.array([0.0, 0.0, 0.0, 1.0])
+    diameters = [2.0 * float(radius) for radius in _PART_RADII]
     out = []
-    for p, radius in enumerate(geom.radii):
-        rgba = tuple(float(c) for c in geom.colors[p])
-        d = 2.0 * float(radius)
-        out.append(CapsuleMarker(3 * p, MARKER_CYLINDER, (a[p] + b[p]) / 2, quats[p], (d, d, float(length[p])), rgba))
-        out.append(CapsuleMarker(3 * p + 1, MARKER_SPHERE, a[p], identity, (d, d, d), rgba))
-        out.append(CapsuleMarker(3 * p + 2, MARKER_SPHERE, b[p], identity, (d, d, d), rgba))
+    for n, frame in enumerate(frames):
+        colors = capsule_colors(seq.contacts[frame]).tolist()
+        markers = []
+        for p, d in enumerate(diameters):
+            rgba = tuple(colors[p])
+            markers += [CapsuleMarker(3 * p, MARKER_CYLINDER, middles[n, p], quats[n, p], (d, d, float(length[n, p])),
+                                      rgba),
+                        CapsuleMarker(3 * p + 1, MARKER_SPHERE, a[n, p], identity, (d, d, d), rgba),
+                        CapsuleMarker(3 * p + 2, MARKER_SPHERE, b[n, p], identity, (d, d, d), rgba)]
+        out.append(markers)
     return out
 
 
@@ -515,22 +528,16 @@ def header_dict(time_ns: int, frame_id: str) -> dict:
     return {"stamp": stamp_dict(time_ns), "frame_id": frame_id}
 
 
-def _points(array) -> list[dict]:
-    return [{"x": float(x), "y": float(y), "z": float(z)} for x, y, z in np.asarray(array, np.float64)]
-
-
-def _colors(array) -> list[dict]:
-    return [{"r": float(r), "g": float(g), "b": float(b), "a": float(a)} for r, g, b, a in np.asarray(array)]
-
-
 def _color(rgba) -> dict:
-    return _colors([rgba])[0]
+    r, g, b, a = (float(c) for c in rgba)
+    return {"r": r, "g": g, "b": b, "a": a}
 
 
 def pose_dict(position, quat_xyzw) -> dict:
     """geometry_msgs/Pose; the quaternion is x, y, z, w (as in genhoi and ROS)."""
     x, y, z, w = (float(q) for q in quat_xyzw)
-    return {"position": _points([position])[0], "orientation": {"x": x, "y": y, "z": z, "w": w}}
+    px, py, pz = (float(p) for p in position)
+    return {"position": {"x": px, "y": py, "z": pz}, "orientation": {"x": x, "y": y, "z": z, "w": w}}
 
 
 _IDENTITY_POSE = {"position": {"x": 0.0, "y": 0.0, "z": 0.0}, "orientation": {"x": 0.0, "y": 0.0, "z": 0.0, "w": 1.0}}
@@ -549,12 +556,14 @@ def object_pose_dict(seq, frame: int, time_ns: int, frame_id: str = "world") -> 
 
 
 def _marker(ns: str, marker_id: int, kind: int, time_ns: int, frame_id: str, *, pose=None,
-            scale=(1.0, 1.0, 1.0), color=(1.0, 1.0, 1.0, 1.0), points=(), colors=()) -> dict:
+            scale=(1.0, 1.0, 1.0), color=(1.0, 1.0, 1.0, 1.0), points=None, colors=None) -> dict:
+    # points and colors stay (n, 3) / (n, 4) arrays: the CDR encoder copies them as one block.
     return {"header": header_dict(time_ns, frame_id), "ns": ns, "id": marker_id, "type": kind,
             "action": MARKER_ADD, "pose": pose or _IDENTITY_POSE,
             "scale": {"x": float(scale[0]), "y": float(scale[1]), "z": float(scale[2])},
             "color": _color(color), "lifetime": {"sec": 0, "nanosec": 0}, "frame_locked": False,
-            "points": _points(points) if len(points) else [], "colors": _colors(colors) if len(colors) else []}
+            "points": [] if points is None else np.asarray(points, np.float64).reshape(-1, 3),
+            "colors": [] if colors is None else np.asarray(colors, np.float64).reshape(-1, 4)}
 
 
 def marker_array_dict(seq, frame: int, time_ns: int, frame_id: str = "world", *,
@@ -567,23 +576,48 @@ def marker_array_dict(seq, frame: int, time_ns: int, frame_id: str = "world", *,
     posed at the object pose. Pass the triangles in once per sequence: they are
     the same every frame. The capsule body follows in namespace
     :data:`BODY_MARKER_NS` (:func:`capsule_markers`: a CYLINDER and two SPHEREs per
-    body part, ids ``3p .. 3p+2``).
+    body part, ids ``3p .. 3p+2``). A marker's ``points`` and ``colors`` are
+    ``(n, 3)`` and ``(n, 4)`` float arrays (rows x, y, z and r, g, b, a), which
+    :mod:`cdr` encodes directly.
     """
-    geom = skeleton_marker_geometry(seq, frame)
-    markers = [
-        _marker("genhoi/bones", 0, MARKER_LINE_LIST, time_ns, frame_id, scale=(BONE_WIDTH_M, 0.0, 0.0),
-                color=BONE_RGBA, points=geom.bone_points, colors=geom.bone_colors),
-        _marker("genhoi/joints", 1, MARKER_SPHERE_LIST, time_ns, frame_id, scale=(JOINT_DIAMETER_M,) * 3,
-                color=JOINT_RGBA, points=geom.joint_points, colors=geom.joint_colors),
-    ]
+    if not -seq.num_frames <= frame < seq.num_frames:
+        raise SequenceError(f"frame {frame} out of range for a {seq.num_frames}-frame sequence")
+    return marker_array_dicts(seq, [time_ns], frame_id, frames=[frame % seq.num_frames],
+                              object_triangles=object_triangles)[0]
+
+
+def marker_array_dicts(seq, times_ns, frame_id: str = "world", *, frames=None,
+                       object_triangles: np.ndarray | None = None) -> list[dict]:
+    """:func:`marker_array_dict` of ``frames`` (default every frame) stamped ``times_ns``.
+
+    The forward kinematics and quaternions of all frames are computed at once, which is
+    what makes a whole session's markers cheap to build.
+    """
+    frames = list(range(seq.num_frames)) if frames is None else [int(f) for f in frames]
+    if len(times_ns) != len(frames):
+        raise SequenceError(f"{len(times_ns)} time stamps for {len(frames)} frames")
+    capsules = _capsule_markers_at(seq, frames)
+    object_quats = None
     if object_triangles is not None:
-        quat = rotations.matrix_to_quat_xyzw(np.asarray(seq.object_rot[frame], np.float64))
-        markers.append(_marker("genhoi/object", 2, MARKER_TRIANGLE_LIST, time_ns, frame_id,
-                               pose=pose_dict(seq.object_pos[frame], quat), color=OBJECT_RGBA,
-                               points=object_triangles))
-    markers += [_marker(BODY_MARKER_NS, c.marker_id, c.kind, time_ns, frame_id, pose=pose_dict(c.position, c.quat_xyzw),
-                        scale=c.scale, color=c.rgba) for c in capsule_markers(seq, frame)]
-    return {"markers": markers}
+        object_quats = rotations.matrix_to_quat_xyzw(np.asarray(seq.object_rot[frames], np.float64))
+    out = []
+    for n, (frame, time_ns) in enumerate(zip(frames, times_ns)):
+        geom = skeleton_marker_geometry(seq, frame)
+        markers = [
+            _marker("genhoi/bones", 0, MARKER_LINE_LIST, time_ns, frame_id, scale=(BONE_WIDTH_M, 0.0, 0.0),
+                    color=BONE_RGBA, points=geom.bone_points, colors=geom.bone_colors),
+            _marker("genhoi/joints", 1, MARKER_SPHERE_LIST, time_ns, frame_id, scale=(JOINT_DIAMETER_M,) * 3,
+                    color=JOINT_RGBA, points=geom.joint_points, colors=geom.joint_colors),
+        ]
+        if object_triangles is not None:
+            markers.append(_marker("genhoi/object", 2, MARKER_TRIANGLE_LIST, time_ns, frame_id,
+                                   pose=pose_dict(seq.object_pos[frame], object_quats[n]), color=OBJECT_RGBA,
+                                   points=object_triangles))
+        markers += [_marker(BODY_MARKER_NS, c.marker_id, c.kind, time_ns, frame_id,
+                            pose=pose_dict(c.position, c.quat_xyzw), scale=c.scale, color=c.rgba)
+                    for c in capsules[n]]
+        out.append({"markers": markers})
+    return out
 
 
 def string_dict(text: str) -> dict:
