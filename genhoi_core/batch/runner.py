@@ -35,6 +35,7 @@ from genhoi_core.batch.spec import BatchItem, BatchSpec
 from genhoi_core.batch.worker import BatchWorker, ItemResult
 from genhoi_core.errors import ConfigError, GenHOIError
 from genhoi_core.fileio import atomic_write_bytes
+from genhoi_core.progress import is_terminal
 
 KEEP_CHOICES = ("plausible", "all")
 ITEMS_DIR = "items"
@@ -143,7 +144,7 @@ class _Progress:
     def __init__(self, total: int, skipped: int):
         self.total, self.count = total, skipped
         self.bar = None
-        if sys.stderr.isatty():
+        if is_terminal(sys.stderr):
             from tqdm import tqdm
 
             self.bar = tqdm(total=total, initial=skipped, unit="item", file=sys.stderr)

@@ -12,6 +12,7 @@ from pathlib import Path
 
 from genhoi_core.errors import FileFormatError
 from genhoi_core.fileio import atomic_write_text, check_output_dir, sigterm_raises, staged_output_dir
+from genhoi_core.progress import is_terminal
 
 _OUTPUT_NAMES = frozenset({"sequence.npz", "session.mcap", "animation.gif", "summary.json"})  # what one run writes
 _MAX_CANDIDATES = 16  # = genhoi_core.pipeline.MAX_CANDIDATES (not imported here: --help stays light)
@@ -72,8 +73,7 @@ class _StageProgress:
 
     def __init__(self, *, stream=None):
         self._stream = stream if stream is not None else sys.stderr
-        isatty = getattr(self._stream, "isatty", None)
-        self._tty = bool(isatty and isatty())
+        self._tty = is_terminal(self._stream)
         self._bar = None
         self._stage = None
         self._started = 0.0

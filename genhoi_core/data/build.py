@@ -9,11 +9,11 @@ import os
 import time
 from pathlib import Path
 
-from tqdm import tqdm
 
 from genhoi_core.data.store import (DATASET_FORMAT_VERSION, SHARD_SIZE, remove_static_poses, write_object,
                                    write_shard, write_static_poses)
 from genhoi_core.errors import FileFormatError, GenHOIError
+from genhoi_core.progress import track
 
 
 def sequence_seed(dataset_seed: int, index: int, split: str) -> int:
@@ -77,8 +77,8 @@ def build_dataset(out_dir: str | os.PathLike, *, num: int, seed: int = 0, split:
     pool = context.Pool(workers, initializer=_init_worker) if context else None
     try:
         results = pool.imap(_generate, jobs, chunksize=8) if pool else map(_generate, jobs)
-        for (job_seed, _), seq in tqdm(zip(jobs, results), total=num, desc=f"build {split}",
-                                       disable=not progress, unit="seq"):
+        for (job_seed, _), seq in track(zip(jobs, results), total=num, desc=f"build {split}",
+                                        enabled=progress, unit="seq"):
             meta = seq.metadata
             write_object(out / "objects", meta["object_name"], seq.object_mesh)
             records.append({"shard": shard_index, "row": len(shard), "texts": list(meta["texts"]),
@@ -93,8 +93,8 @@ def build_dataset(out_dir: str | os.PathLike, *, num: int, seed: int = 0, split:
             static_results = pool.imap(_generate_static, static_jobs, chunksize=16) if pool else \
                 map(_generate_static, static_jobs)
             poses = []
-            for (job_seed, _), pose in tqdm(zip(static_jobs, static_results), total=static_poses,
-                                            desc=f"static {split}", disable=not progress, unit="pose"):
+            for (job_seed, _), pose in track(zip(static_jobs, static_results), total=static_poses,
+                                             desc=f"static {split}", enabled=progress, unit="pose"):
                 meta = pose.metadata
                 write_object(out / "objects", meta["object_name"], pose.object_mesh)
                 static_records.append({"row": len(poses), "texts": list(meta["texts"]), "kind": meta["interaction"],

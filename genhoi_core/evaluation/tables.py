@@ -37,6 +37,7 @@ from genhoi_core.metrics import compliance as _compliance
 from genhoi_core.metrics import motion as _motion
 from genhoi_core.metrics.physical import physical_figures
 from genhoi_core.metrics.symmetry import symmetry_group
+from genhoi_core.progress import track
 
 from . import text_motion as tm
 from .generation import METHODS, generate_methods, sampler_options
@@ -173,8 +174,6 @@ class TableRunner:
                               if (ablation_dir / v / "model.safetensors").exists()}
 
     def evaluate_split(self, name: str, store) -> dict:
-        from tqdm import tqdm
-
         plan = self.plan
         sampler = sampler_options(plan.steps)
         chosen = [i for i, r in enumerate(store.records) if not plan.interactions or r.interaction in plan.interactions]
@@ -185,7 +184,7 @@ class TableRunner:
              for s, k in zip(gt, interactions)], interactions)
         ablations = self.ablations if name in plan.ablation_splits else {}
         generated: dict[str, list] = {m: [] for m in (*METHODS, *ablations)}
-        for i, seq in enumerate(tqdm(gt, desc=f"eval {name}", unit="seq", disable=not self.progress)):
+        for i, seq in enumerate(track(gt, total=len(gt), desc=f"eval {name}", unit="seq", enabled=self.progress)):
             options = {"candidates": plan.candidates, "finishing": plan.finishing}
             for method, out in generate_methods(self.pipeline, seq, sampler=sampler, seed=plan.seed + i,
                                                 **options).items():

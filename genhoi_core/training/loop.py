@@ -40,9 +40,9 @@ import torch
 import torch.distributed as torch_dist
 from torch import nn
 from torch.utils.data import DataLoader, Dataset, DistributedSampler
-from tqdm import tqdm
 
 from genhoi_core.errors import GenHOIError, WeightsError
+from genhoi_core.progress import Progress
 from genhoi_core.training import checkpoint as ckpt
 
 log = logging.getLogger("genhoi.training")
@@ -425,8 +425,9 @@ def run_training(*, kind: str, out_dir: str | os.PathLike, loss_module: nn.Modul
                              trainer={**trainer_extra, "epoch": epoch, "batch_in_epoch": in_epoch,
                                       "wall_time_s": round(wall, 3)})
 
-    bar = tqdm(total=options.steps, initial=start_step, desc=f"train {kind}", unit="step", dynamic_ncols=True,
-               disable=not (options.progress and dist.is_main))
+    # Off a terminal the log lines below are the progress (a bar there would write a fragment per step).
+    bar = Progress(total=options.steps, initial=start_step, desc=f"train {kind}", unit="step",
+                   enabled=options.progress and dist.is_main, log_every_s=None)
     log_path = out / LOG_FILE
     if dist.is_main:
         out.mkdir(parents=True, exist_ok=True)
@@ -476,7 +477,7 @@ def run_training(*, kind: str, out_dir: str | os.PathLike, loss_module: nn.Modul
                 window_steps += 1
                 rate = window_steps / max(time.perf_counter() - window_t, 1e-9)
                 bar.update(1)
-                bar.set_postfix({"loss": f"{entry['loss']:.4f}", "steps/s": f"{rate:.2f}"}, refresh=False)
+                bar.set_postfix({"loss": f"{entry['loss']:.4f}", "steps/s": f"{rate:.2f}"})
                 if step % options.log_every == 0 or step == options.steps:
                     means = {k: float(np.mean(v)) for k, v in window_logs.items()}
                     if dist.distributed:  # the logged losses are the mean over ranks
