@@ -171,3 +171,21 @@ def test_same_sequences_as_recorded(inter, seed, split, name, text, obj_end, pel
     assert seq.metadata["object_name"] == name and seq.text == text
     np.testing.assert_allclose(seq.object_pos[-1], obj_end, atol=2e-6)
     np.testing.assert_allclose(seq.joints[60, 0], pelvis_60, atol=2e-6)
+
+
+def test_every_kick_passes_the_mujoco_check_and_no_ball_is_kicked():
+    """A kicked object slides free of any grasp: the generator keeps a kick only where genhoi's own
+    MuJoCo check agrees it stops where the script says (``physics_checked``). Without the check,
+    seed 3's kick turns away under physics (checked), and before balls were excluded 9 of 9 ball
+    kicks of seeds 6-29 rolled on."""
+    from genhoi_core.data import objects as O
+    from genhoi_core.data.generator import GenerationError
+    from genhoi_core.simulation import check_plausibility
+
+    for seed in range(6):
+        seq = generate_sequence(seed, interaction="kick", split="seen")
+        assert seq.metadata["category"] != "ball"
+        assert check_plausibility(seq).plausible, (seed, check_plausibility(seq).reasons)
+    assert "kick" not in O.get_object("ball_00").interactions
+    with pytest.raises(GenerationError, match="does not support 'kick'"):
+        generate_sequence(0, interaction="kick", obj="ball_00")

@@ -152,12 +152,25 @@ def generate_sequence(seed: int, *, interaction: str | None = None, obj=None, sp
                     sub = np.random.default_rng([seed, k, attempt])
                     try:
                         shape, limbs, script, exe = _attempt(obj_k, inter_k, sub, T30, upright=upright)
+                        seq = _build(seed, split if not fixed else obj_k.split, obj_k, inter_k, shape, limbs, script,
+                                     exe, sub, num_frames, fps, attempt=k * 100 + attempt + (0 if upright else 50))
+                        _check_physics(seq, inter_k)
                     except PlanError as err:
                         last_err = err
                         continue
-                    return _build(seed, split if not fixed else obj_k.split, obj_k, inter_k, shape, limbs, script,
-                                  exe, sub, num_frames, fps, attempt=k * 100 + attempt + (0 if upright else 50))
+                    return seq
     raise GenerationError(f"could not generate {inter or 'an interaction'} (seed {seed}): {last_err}")
+
+
+def _check_physics(seq: HOISequence, interaction: str) -> None:
+    """PlanError when ``interaction`` is physics-checked and genhoi's MuJoCo check rejects ``seq``."""
+    if not get_type(interaction).physics_checked:
+        return
+    from genhoi_core.simulation import check_plausibility
+
+    report = check_plausibility(seq)
+    if report.verdict != "plausible":
+        raise PlanError(f"MuJoCo rejects the {interaction}: {report.reasons[0] if report.reasons else report.verdict}")
 
 
 def _build(seed, split, obj, interaction, shape, limbs, script, exe, rng, num_frames, fps, attempt):

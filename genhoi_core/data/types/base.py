@@ -11,6 +11,9 @@ new type is one module under ``genhoi_core/data/types/`` plus one line in
 * ``supports(obj) -> bool``: whether a library object can take this type;
 * ``compliance(seq) -> ComplianceCheck``: the rule that says whether a sequence
   did what the text asked (:mod:`genhoi_core.metrics.compliance`);
+* ``physics_checked``: the generator replays each sequence of the type in MuJoCo
+  (:func:`genhoi_core.simulation.check_plausibility`) and tries the next attempt
+  when the check fails;
 * ``prototypes``: script-parameter sets whose texts (with a generic noun) form
   the type's paraphrase set, which the compliance metric matches a free text
   against through the text encoder; ``phrases`` add short, free paraphrases with
@@ -36,6 +39,9 @@ class InteractionType:
     prototypes: tuple = field(default_factory=lambda: ({},))  # params dicts for the paraphrase set
     phrases: tuple = ()  # short free paraphrases, "{o}" for the noun; paraphrase set only, not sequence texts
     in_training: bool = True  # drawn by generate_sequence(interaction=None) / genhoi data build
+    # The generator keeps a sequence of this type only if genhoi's MuJoCo check passes it: where the
+    # object moves free of any grasp (a kick), whether it stops where the script says only physics can tell.
+    physics_checked: bool = False
 
     def prototype_texts(self) -> list[str]:
         """The type's paraphrase set: every text of every prototype, with GENERIC_NOUNS."""

@@ -92,13 +92,16 @@ def texts(o, o2, params) -> list[str]:
 
 
 def supports(obj) -> bool:
-    return _HEIGHT_RANGE[0] <= float(obj.extent[2]) <= _HEIGHT_RANGE[1] and float(obj.extent.max()) <= _MAX_EXTENT
+    # Not a ball: it rolls on when the foot stops, while the script slides the object to a stop with the
+    # foot; MuJoCo rejected all 9 ball kicks of seeds 6-29 (``physics_checked`` catches the rest).
+    return _HEIGHT_RANGE[0] <= float(obj.extent[2]) <= _HEIGHT_RANGE[1] and float(obj.extent.max()) <= _MAX_EXTENT \
+        and obj.category != "ball"
 
 
 TYPE = InteractionType(
     name="kick", summary=__doc__.split(": ", 1)[1], script=script, texts=texts, supports=supports,
     compliance=C.all_of(C.foot_reaches_then_moves(), C.stays_on_floor()),
-    prototypes=({"foot": "left"}, {"foot": "right"}),
+    prototypes=({"foot": "left"}, {"foot": "right"}), physics_checked=True,
     phrases=("Kick the {o}.", "Kick the {o} away.", "Boot the {o} across the floor.",
              "Push the {o} away with your foot.",
              "Give the {o} a kick.",
