@@ -186,6 +186,26 @@ class _NumericRun:
         return True
 
 
+def _with_absent_cached(element: Writer) -> Writer:
+    """``element``, with the bytes of an absent value (a message of defaults) cached per alignment.
+
+    Those bytes depend only on where the message starts modulo 8; a Marker's unused texture and
+    mesh file are then one copy instead of a walk through their fields.
+    """
+    absent: dict[int, bytes] = {}
+
+    def write(buf: bytearray, value) -> None:
+        if value is not None:
+            return element(buf, value)
+        start = (len(buf) - len(_HEADER)) % 8
+        if start not in absent:
+            scratch = bytearray(_HEADER) + bytearray(start)
+            element(scratch, None)
+            absent[start] = bytes(scratch[len(_HEADER) + start:])
+        buf.extend(absent[start])
+    return write
+
+
 class Field(NamedTuple):
     """One field of a ``.msg`` definition."""
 
@@ -306,7 +326,7 @@ class _Compiler:
             raise CdrError(f"no definition for message type {base}")
         element = self.message_writer(base)  # (registered before its fields are built: recursion is fine)
         if not is_array:
-            return element
+            return _with_absent_cached(element)
         layout = self.numeric_layout(base)
         run = _NumericRun(layout) if layout else None
         kinds = {kind for _, kind, _ in layout or ()}
