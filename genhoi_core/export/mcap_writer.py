@@ -259,7 +259,7 @@ def write_mcap(seq, path: str | os.PathLike, *, frame_id: str = "world", topic_p
         writer.write(TF_STATIC_TOPIC, {"transforms": static}, t0)
         times = [ros_layout.frame_time_ns(i, seq.fps, t0) for i in range(seq.num_frames)]
         markers = ros_layout.marker_array_dicts(seq, times, frame_id, object_triangles=triangles)
-        for i, t in enumerate(times):
+        for i, (t, frame_markers) in enumerate(zip(times, markers)):
             writer.write(topics["joint_states"], ros_layout.joint_state_dict(positions[i], t), t, sequence=i)
             if has_object:
                 pose = {"header": ros_layout.header_dict(t, frame_id),
@@ -270,6 +270,6 @@ def write_mcap(seq, path: str | os.PathLike, *, frame_id: str = "world", topic_p
             if has_object:
                 transforms.append(_transform_dict(frame_id, OBJECT_FRAME, t, seq.object_pos[i], quats[i]))
             writer.write(TF_TOPIC, {"transforms": transforms}, t, sequence=i)
-            writer.write(topics["markers"], markers[i], t, sequence=i)
+            writer.write(topics["markers"], frame_markers, t, sequence=i)
         writer.mcap.finish()
     return path

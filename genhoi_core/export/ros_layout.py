@@ -46,7 +46,7 @@ shaped dict.
 from __future__ import annotations
 
 import math
-from typing import NamedTuple
+from typing import Iterator, NamedTuple
 from xml.sax.saxutils import quoteattr
 
 import numpy as np
@@ -535,8 +535,8 @@ def _color(rgba) -> dict:
 
 def pose_dict(position, quat_xyzw) -> dict:
     """geometry_msgs/Pose; the quaternion is x, y, z, w (as in genhoi and ROS)."""
-    x, y, z, w = (float(q) for q in quat_xyzw)
-    px, py, pz = (float(p) for p in position)
+    x, y, z, w = np.asarray(quat_xyzw, np.float64).tolist()  # one C call, not four numpy scalars
+    px, py, pz = np.asarray(position, np.float64).tolist()
     return {"position": {"x": px, "y": py, "z": pz}, "orientation": {"x": x, "y": y, "z": z, "w": w}}
 
 
@@ -582,16 +582,18 @@ def marker_array_dict(seq, frame: int, time_ns: int, frame_id: str = "world", *,
     """
     if not -seq.num_frames <= frame < seq.num_frames:
         raise SequenceError(f"frame {frame} out of range for a {seq.num_frames}-frame sequence")
-    return marker_array_dicts(seq, [time_ns], frame_id, frames=[frame % seq.num_frames],
-                              object_triangles=object_triangles)[0]
+    return next(marker_array_dicts(seq, [time_ns], frame_id, frames=[frame % seq.num_frames],
+                                   object_triangles=object_triangles))
 
 
 def marker_array_dicts(seq, times_ns, frame_id: str = "world", *, frames=None,
-                       object_triangles: np.ndarray | None = None) -> list[dict]:
-    """:func:`marker_array_dict` of ``frames`` (default every frame) stamped ``times_ns``.
+                       object_triangles: np.ndarray | None = None) -> Iterator[dict]:
+    """Yield :func:`marker_array_dict` of ``frames`` (default every frame) stamped ``times_ns``.
 
     The forward kinematics and quaternions of all frames are computed at once, which is
-    what makes a whole session's markers cheap to build.
+    what makes a whole session's markers cheap to build; the dicts are made one frame at a
+    time (a whole session's at once would be a million objects for the garbage collector to
+    walk).
     """
     frames = list(range(seq.num_frames)) if frames is None else [int(f) for f in frames]
     if len(times_ns) != len(frames):
@@ -600,7 +602,10 @@ def marker_array_dicts(seq, times_ns, frame_id: str = "world", *, frames=None,
     object_quats = None
     if object_triangles is not None:
         object_quats = rotations.matrix_to_quat_xyzw(np.asarray(seq.object_rot[frames], np.float64))
-    out = []
+    return _frame_markers(seq, frames, times_ns, frame_id, capsules, object_triangles, object_quats)
+
+
+def _frame_markers(seq, frames, times_ns, frame_id, capsules, object_triangles, object_quats) -> Iterator[dict]:
     for n, (frame, time_ns) in enumerate(zip(frames, times_ns)):
         geom = skeleton_marker_geometry(seq, frame)
         markers = [
@@ -616,8 +621,7 @@ def marker_array_dicts(seq, times_ns, frame_id: str = "world", *, frames=None,
         markers += [_marker(BODY_MARKER_NS, c.marker_id, c.kind, time_ns, frame_id,
                             pose=pose_dict(c.position, c.quat_xyzw), scale=c.scale, color=c.rgba)
                     for c in capsules[n]]
-        out.append({"markers": markers})
-    return out
+        yield {"markers": markers}
 
 
 def string_dict(text: str) -> dict:
