@@ -16,8 +16,9 @@ This stage turns the plan into one rigid-body story that every consumer gets:
    most probable stable pose of its convex hull), lowest point at z = 0.
 4. **Rigid grasp during contact.** While held, the object's path is halfway between
    ContactDM's own object path and where the holding hands carry it (two estimates
-   of one motion); held in two hands it turns as the line between them turns; where
-   the text asks for no lift it slides on the floor. The grasp is fixed in the
+   of one motion); held in two hands it turns as the line between them turns; it
+   is lifted where ContactDM raises it by ``lift_min_rise``, else (and when
+   kicked) it slides on the floor. The grasp is fixed in the
    object frame for the phase: first the surface points nearest ContactDM's hands
    when the phase starts, with ContactDM's own wrist rotations (their mean in the
    object frame, tilted flat onto the surface), then the same points palm-square,
