@@ -27,13 +27,12 @@ import tempfile
 import time
 from pathlib import Path
 
-import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from genhoi_core.data.generator import generate_sequence  # noqa: E402
 from genhoi_core.export import mcap_writer as mw  # noqa: E402
-from genhoi_core.export.cdr import compile_encoder  # noqa: E402
+from genhoi_core.export.cdr import as_dict_lists, compile_encoder  # noqa: E402
 
 
 class _Recorder:
@@ -66,17 +65,6 @@ def session_messages(seq) -> list[tuple[str, dict]]:
     return recorder.messages
 
 
-def as_dicts(value):
-    """``value`` with each (n, 3) / (n, 4) array as the list of Point / ColorRGBA dicts mcap_ros2 takes."""
-    if isinstance(value, dict):
-        return {key: as_dicts(v) for key, v in value.items()}
-    if isinstance(value, list):
-        return [as_dicts(v) for v in value]
-    if isinstance(value, np.ndarray):
-        return [dict(zip("xyz" if value.shape[1] == 3 else "rgba", map(float, row))) for row in value]
-    return value
-
-
 def _median_s(fn, repeats: int) -> float:
     fn()
     times = []
@@ -95,7 +83,7 @@ def main(argv=None) -> int:
 
     seq = generate_sequence(0, interaction="lift_carry", split="seen")
     messages = session_messages(seq)
-    listed = [(t, as_dicts(m)) for t, m in messages]
+    listed = [(t, as_dict_lists(t, m, mw.MSG_DEFINITIONS)) for t, m in messages]
     types = sorted({t for t, _ in messages})
     reference = {t: serialize_dynamic(t, mw.concatenated_definition(t))[t] for t in types}
     ours = {t: compile_encoder(t, mw.MSG_DEFINITIONS) for t in types}

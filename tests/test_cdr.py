@@ -11,20 +11,9 @@ from mcap_ros2._dynamic import serialize_dynamic
 
 from genhoi_core.data.generator import generate_sequence
 from genhoi_core.export import ros_layout
-from genhoi_core.export.cdr import CdrError, compile_encoder
+from genhoi_core.export.cdr import as_dict_lists, CdrError, compile_encoder
 from genhoi_core.export.mcap_writer import (JOINT_STATE_TYPE, MARKER_ARRAY_TYPE, MSG_DEFINITIONS, POSE_STAMPED_TYPE,
                                             STRING_TYPE, TF_TYPE, concatenated_definition)
-
-
-def _as_dicts(value):
-    """The message with each (n, 3) / (n, 4) array as the list of Point / ColorRGBA dicts mcap_ros2 takes."""
-    if isinstance(value, dict):
-        return {key: _as_dicts(v) for key, v in value.items()}
-    if isinstance(value, list):
-        return [_as_dicts(v) for v in value]
-    if isinstance(value, np.ndarray):
-        return [dict(zip("xyz" if value.shape[1] == 3 else "rgba", map(float, row))) for row in value]
-    return value
 
 
 def _reference(type_name, definitions_text=None):
@@ -55,8 +44,9 @@ def test_every_session_message_matches_the_reference_encoder(sequence):
     ]
     for type_name, message in messages:
         ours = compile_encoder(type_name, MSG_DEFINITIONS)(message)
-        assert ours == _reference(type_name)(_as_dicts(message)), type_name
-        assert ours == compile_encoder(type_name, MSG_DEFINITIONS)(_as_dicts(message)), type_name
+        listed = as_dict_lists(type_name, message, MSG_DEFINITIONS)
+        assert ours == _reference(type_name)(listed), type_name
+        assert ours == compile_encoder(type_name, MSG_DEFINITIONS)(listed), type_name
     markers = messages[2][1]["markers"]
     assert len(markers) > 60 and len(markers[2]["points"]) == len(triangles) > 100  # the object TRIANGLE_LIST
     assert markers[0]["points"].shape == (46, 3) and markers[0]["colors"].shape == (46, 4)
@@ -78,7 +68,9 @@ def test_point_arrays_give_the_bytes_of_the_dict_lists(name):
     points = np.array([[0.1, -2.0, 3.5], [1e-9, 7.0, -0.25]])
     colors = np.array([[0.2, 0.4, 0.6, 1.0], [1.0, 0.0, 0.5, 0.3]])
     message = {"name": name, "points": points, "colors": colors, "last": 9}
-    assert encode(message) == _reference("test_msgs/Cloud", _CLOUD_TEXT)(_as_dicts(message))
+    listed = as_dict_lists("test_msgs/Cloud", message, _CLOUD_DEFINITIONS)
+    assert listed["points"][1] == {"x": 1e-9, "y": 7.0, "z": -0.25} and listed["colors"][0]["a"] == 1.0
+    assert encode(message) == _reference("test_msgs/Cloud", _CLOUD_TEXT)(listed)
     assert encode({"name": name, "points": points[:0], "colors": colors[:0]}) == encode({"name": name})
 
 

@@ -362,6 +362,41 @@ class _Compiler:
         return write_many
 
 
+def as_dict_lists(type_name: str, message, definitions: dict[str, str]):
+    """``message`` with each ``(n, fields)`` array of messages as the list of dicts it stands for.
+
+    What encoders that take dicts only (mcap_ros2's) need; this module's encoder takes either.
+    """
+    compiler = _Compiler(definitions)
+
+    def row_dict(paths, row) -> dict:
+        out: dict = {}
+        for path, value in zip(paths, row):
+            node = out
+            for key in path[:-1]:
+                node = node.setdefault(key, {})
+            node[path[-1]] = float(value)
+        return out
+
+    def convert(name: str, value):
+        if not isinstance(value, dict):
+            return value
+        out = dict(value)
+        for f in parse_fields(name, definitions):
+            item = value.get(f.name)
+            if item is None or f.primitive:
+                continue
+            if not f.is_array:
+                out[f.name] = convert(f.type, item)
+            elif isinstance(item, np.ndarray):
+                paths = [path for path, _, _ in compiler.numeric_layout(f.type) or ()]
+                out[f.name] = [row_dict(paths, row) for row in item.tolist()]
+            else:
+                out[f.name] = [convert(f.type, x) for x in item]
+        return out
+    return convert(short_type_name(type_name), message)
+
+
 def compile_encoder(type_name: str, definitions: dict[str, str]) -> Callable[[object], bytes]:
     """A function ``message dict -> CDR bytes`` for ``type_name`` (``pkg/Type`` or ``pkg/msg/Type``).
 
