@@ -8,20 +8,21 @@ import torch
 from genhoi_core.data import INTERACTIONS
 from genhoi_core.data.build import build_dataset
 from genhoi_core.errors import GenHOIError
-from genhoi_core.evaluation.tables import (ABLATIONS, EvalPlan, EvalSplit, ensure_split, run_tables,
-                                           tables_markdown, write_report)
+from genhoi_core.evaluation.tables import (ABLATIONS, EvalPlan, EvalSplit, MAIN_ABLATION_ROWS, ensure_split,
+                                           run_tables, tables_markdown, write_report)
 from genhoi_core.models.contactdm import ContactDM, ContactDMConfig
 from genhoi_core.representation import FEATURE_DIM, FeatureNormalizer
 from genhoi_core.training.checkpoint import save_checkpoint
 from genhoi_core.training.contactdm import apply_variant
 
-_VARIANTS = {"k1": "k1", "k3": "k3", "k5": "full", "k8": "k8", "uniform": "uniform", "additive": "additive"}
+_VARIANTS = {"k1": "k1", "k3": "k3", "k5": "full", "k8": "k8", "uniform": "uniform", "additive": "additive",
+             "wo_ca_reference": "full", "wo_ca_keyframes": "wo_ca_keyframes"}
 
 
 def _tiny_ablations(root):
     torch.manual_seed(0)
     norm = FeatureNormalizer(mean=torch.zeros(FEATURE_DIM), std=torch.ones(FEATURE_DIM))
-    for name in ABLATIONS:
+    for name in (*ABLATIONS, *MAIN_ABLATION_ROWS):
         config = apply_variant(ContactDMConfig.small(d_model=32, num_layers=1, num_heads=2, contact_feature_dim=32),
                                _VARIANTS[name])
         save_checkpoint(root / name, model=ContactDM(config), config=config, kind="contactdm", normalizer=norm,
@@ -70,9 +71,11 @@ def test_tables_one_to_five_end_to_end(tmp_path):
     report = run_tables(plan, data_dir=tmp_path / "data", ablation_dir=_tiny_ablations(tmp_path / "abl"),
                         progress=False)
     assert set(report["results"]) == {"seen", "unseen", "cross_dataset"}
-    assert report["ablation_variants"] == sorted(ABLATIONS) and report["has_motion_metrics"]
+    assert report["ablation_variants"] == sorted((*ABLATIONS, *MAIN_ABLATION_ROWS)) and report["has_motion_metrics"]
     for split, rows in report["results"].items():
-        expected = {"genhoi", "genhoi_gt", "wo_ca", "interpolation"} | (set(ABLATIONS) if split == "unseen" else set())
+        # the paper's w/o CA and its equal-budget reference are rows of Tables 1-3: every split
+        expected = {"genhoi", "genhoi_gt", "wo_ca", "interpolation", *MAIN_ABLATION_ROWS} | \
+            (set(ABLATIONS) if split == "unseen" else set())
         assert set(rows) == expected
         for row in rows.values():
             assert row["num_sequences"] == 2
@@ -97,6 +100,9 @@ def test_tables_one_to_five_end_to_end(tmp_path):
     for title in ("Table 1", "Table 2", "Table 3", "Table 4", "Table 5", "genhoi eval --out out"):
         assert title in text
     assert "K = 8" in text and "uniform sampling + cross-attention" in text
+    table1 = text.split("### Table 1")[1].split("### Table 2")[0]
+    assert "GenHOI w/o CA (no contact-aware encoder; stage-1 keyframes)" in table1
+    assert "text + object prior (no keyframes" in table1
     assert "FS (cm, CHOIS floor)" in text and "FS (cm, z = 0)" in text and "O_obj (sym.)" in text
     assert text.count("Text compliance per interaction type") == 3 and "ground truth (the rule" in text
     assert json.loads(json_path.read_text())["plan"]["num_sequences"] == 2

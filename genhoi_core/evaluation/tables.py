@@ -59,6 +59,11 @@ CONDITIONING_ROWS = {"additive": "KNN + embedding fusion (additive)",
                      "uniform": "uniform sampling + cross-attention",
                      "k5": "KNN + cross-attention (GenHOI)"}
 ABLATIONS = tuple(dict.fromkeys([*KEYFRAME_ROWS, *CONDITIONING_ROWS]))
+#: Rows of Tables 1-3 from ablation checkpoints, evaluated on every split when their checkpoint exists:
+#: the paper's w/o CA (ContactDM without the contact-aware encoder, given the same stage-1 keyframe
+#: poses) and the full model trained alongside it with the same data and budget, to compare it with.
+MAIN_ABLATION_ROWS = {"wo_ca_reference": "GenHOI, equal-budget run (reference for the next row)",
+                      "wo_ca_keyframes": "GenHOI w/o CA (no contact-aware encoder; stage-1 keyframes)"}
 
 
 @dataclass(frozen=True)
@@ -170,7 +175,7 @@ class TableRunner:
         self.ground_truth_compliance: dict[str, dict] = {}  # split -> the ground truth's own compliance
         self.ablations = {}
         if ablation_dir is not None:
-            self.ablations = {v: pipeline.with_contactdm(ablation_dir / v) for v in ABLATIONS
+            self.ablations = {v: pipeline.with_contactdm(ablation_dir / v) for v in (*ABLATIONS, *MAIN_ABLATION_ROWS)
                               if (ablation_dir / v / "model.safetensors").exists()}
 
     def evaluate_split(self, name: str, store) -> dict:
@@ -182,7 +187,7 @@ class TableRunner:
         self.ground_truth_compliance[name] = compliance_by_type(
             [{"text_compliance": float(_compliance.text_compliance(s, interaction=k).passed)}
              for s, k in zip(gt, interactions)], interactions)
-        ablations = self.ablations if name in plan.ablation_splits else {}
+        ablations = {v: p for v, p in self.ablations.items() if v in MAIN_ABLATION_ROWS or name in plan.ablation_splits}
         generated: dict[str, list] = {m: [] for m in (*METHODS, *ablations)}
         for i, seq in enumerate(track(gt, total=len(gt), desc=f"eval {name}", unit="seq", enabled=self.progress)):
             options = {"candidates": plan.candidates, "finishing": plan.finishing}
@@ -240,7 +245,8 @@ _TEXT = (("text_compliance", "text compliance"),)
 _PHYSICS = (("plausible", "MuJoCo plausible (fraction)"), ("keyframe_seams", "seams (frames)"),
             ("bone_length_range_cm", "bone-length range (cm)"), ("untouched_motion_frames", "untouched motion (frames)"),
             ("head_below_pelvis_frames", "head below pelvis (frames)"))
-_MAIN_LABELS = {"genhoi": "GenHOI (full)", "genhoi_gt": "GenHOI-GT", "wo_ca": "GenHOI w/o CA",
+_MAIN_LABELS = {"genhoi": "GenHOI (full)", "genhoi_gt": "GenHOI-GT", **MAIN_ABLATION_ROWS,
+                "wo_ca": "text + object prior (no keyframes; the former w/o CA row)",
                 "interpolation": "keyframe interpolation (linear + slerp)"}
 
 
