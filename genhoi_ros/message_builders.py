@@ -265,6 +265,8 @@ class TrajectoryFrames:
         if self.has_object and seq.object_mesh is not None:
             triangles = ros_layout.object_marker_triangles(seq.object_mesh, max_object_faces)
             self._object_points = [_point(p) for p in triangles]
+        # the capsule body of every frame at once: a tick then only copies (no forward kinematics per frame)
+        self._capsules = ros_layout.capsule_markers_at(seq, range(seq.num_frames))
 
     @property
     def num_frames(self) -> int:
@@ -303,7 +305,7 @@ class TrajectoryFrames:
             obj.pose = _pose(self.seq.object_pos[i], self.quats[i])
             obj.points = self._object_points
             markers.append(obj)
-        for c in ros_layout.capsule_markers(self.seq, i):  # the capsule body MuJoCo simulates
+        for c in self._capsules[i]:  # the capsule body MuJoCo simulates
             part = _marker(ros_layout.BODY_MARKER_NS, c.marker_id, c.kind, header, scale=c.scale, color=c.rgba)
             part.pose = _pose(c.position, c.quat_xyzw)
             markers.append(part)

@@ -475,11 +475,11 @@ def capsule_markers(seq, frame: int) -> list[CapsuleMarker]:
     """
     if not -seq.num_frames <= frame < seq.num_frames:
         raise SequenceError(f"frame {frame} out of range for a {seq.num_frames}-frame sequence")
-    return _capsule_markers_at(seq, [frame % seq.num_frames])[0]
+    return capsule_markers_at(seq, [frame % seq.num_frames])[0]
 
 
-def _capsule_markers_at(seq, frames) -> list[list[CapsuleMarker]]:
-    """:func:`capsule_markers` of several frames, with one forward kinematics for all of them."""
+def capsule_markers_at(seq, frames) -> list[list[CapsuleMarker]]:
+    """:func:`capsule_markers` of each of ``frames`` (valid indices), one forward kinematics for all."""
     ends = capsule_ends_world(seq, frames)  # (n, P, 2, 3)
     a, b = ends[:, :, 0], ends[:, :, 1]
     axis = b - a
@@ -598,7 +598,7 @@ def marker_array_dicts(seq, times_ns, frame_id: str = "world", *, frames=None,
     frames = list(range(seq.num_frames)) if frames is None else [int(f) for f in frames]
     if len(times_ns) != len(frames):
         raise SequenceError(f"{len(times_ns)} time stamps for {len(frames)} frames")
-    capsules = _capsule_markers_at(seq, frames)
+    capsules = capsule_markers_at(seq, frames)
     object_quats = None
     if object_triangles is not None:
         object_quats = rotations.matrix_to_quat_xyzw(np.asarray(seq.object_rot[frames], np.float64))
