@@ -27,7 +27,6 @@ import tempfile
 import time
 from pathlib import Path
 
-
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from genhoi_core.data.generator import generate_sequence  # noqa: E402

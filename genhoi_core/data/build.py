@@ -9,7 +9,6 @@ import os
 import time
 from pathlib import Path
 
-
 from genhoi_core.data.store import (DATASET_FORMAT_VERSION, SHARD_SIZE, remove_static_poses, write_object,
                                    write_shard, write_static_poses)
 from genhoi_core.errors import FileFormatError, GenHOIError

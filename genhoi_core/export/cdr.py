@@ -334,27 +334,24 @@ class _Compiler:
         # elements, so an (n, fields) array is the CDR payload itself.
         dtype = np.dtype("<" + _FORMATS[kinds.pop()]) if len(kinds) == 1 and fixed is None else None
 
-        def write_array(buf: bytearray, values: np.ndarray) -> None:
-            if dtype is None or values.ndim != 2 or values.shape[1] != len(layout):
+        def write_many(buf: bytearray, values) -> None:
+            array = isinstance(values, np.ndarray)
+            if array and (dtype is None or values.ndim != 2 or values.shape[1] != len(layout)):
                 raise CdrError(f"a {base}[] field takes a list of messages, or an (n, {len(layout or ())}) "
                                f"array when every field is one number type; got an array of shape {values.shape}")
-            values = values[:bound] if bound is not None else values
-            _pad(buf, 4)
-            buf.extend(struct.pack("<I", len(values)))
-            if len(values):
-                _pad(buf, dtype.itemsize)
-                buf.extend(np.ascontiguousarray(values, dtype).tobytes())
-
-        def write_many(buf: bytearray, values) -> None:
-            if isinstance(values, np.ndarray):
-                return write_array(buf, values)
-            values = list(values or [])
-            if fixed is not None:
+            if not array:
+                values = list(values or [])
+            if fixed is not None:  # never an array: dtype is None for fixed-size fields
                 values = (values + [{}] * fixed)[:fixed]
             else:
                 values = values[:bound] if bound is not None else values
                 _pad(buf, 4)
                 buf.extend(struct.pack("<I", len(values)))
+            if array:
+                if len(values):
+                    _pad(buf, dtype.itemsize)
+                    buf.extend(np.ascontiguousarray(values, dtype).tobytes())
+                return
             if run is not None and values and run.write_array(buf, values):
                 return
             for value in values:

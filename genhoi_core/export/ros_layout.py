@@ -313,10 +313,16 @@ def joint_colors(contacts: np.ndarray) -> np.ndarray:
     return colors
 
 
-def skeleton_marker_geometry(seq, frame: int) -> SkeletonGeometry:
-    """Bones, joints and their colours at ``frame``; hand/foot joints tinted by contact."""
+def _frame_index(seq, frame: int) -> int:
+    """``frame`` as an index in [0, T) (negative counts from the end); SequenceError outside [-T, T)."""
     if not -seq.num_frames <= frame < seq.num_frames:
         raise SequenceError(f"frame {frame} out of range for a {seq.num_frames}-frame sequence")
+    return frame % seq.num_frames
+
+
+def skeleton_marker_geometry(seq, frame: int) -> SkeletonGeometry:
+    """Bones, joints and their colours at ``frame``; hand/foot joints tinted by contact."""
+    frame = _frame_index(seq, frame)
     joints = np.asarray(seq.joints[frame], dtype=np.float64)
     jcolors = joint_colors(seq.contacts[frame])
     pairs = np.asarray(BONES)
@@ -439,9 +445,7 @@ def capsule_colors(contacts) -> np.ndarray:
 
 def capsule_geometry(seq, frame: int) -> CapsuleGeometry:
     """The capsule body at ``frame``, contact parts tinted by the contact probability."""
-    if not -seq.num_frames <= frame < seq.num_frames:
-        raise SequenceError(f"frame {frame} out of range for a {seq.num_frames}-frame sequence")
-    frame = frame % seq.num_frames
+    frame = _frame_index(seq, frame)
     return CapsuleGeometry(capsule_ends_world(seq, [frame])[0], _PART_RADII.copy(), capsule_colors(seq.contacts[frame]))
 
 
@@ -473,9 +477,7 @@ def capsule_markers(seq, frame: int) -> list[CapsuleMarker]:
     RViz has no capsule primitive; these three shapes draw exactly the capsule
     that MuJoCo simulates, shaded by RViz's own lighting.
     """
-    if not -seq.num_frames <= frame < seq.num_frames:
-        raise SequenceError(f"frame {frame} out of range for a {seq.num_frames}-frame sequence")
-    return capsule_markers_at(seq, [frame % seq.num_frames])[0]
+    return capsule_markers_at(seq, [_frame_index(seq, frame)])[0]
 
 
 def capsule_markers_at(seq, frames) -> list[list[CapsuleMarker]]:
@@ -580,9 +582,7 @@ def marker_array_dict(seq, frame: int, time_ns: int, frame_id: str = "world", *,
     ``(n, 3)`` and ``(n, 4)`` float arrays (rows x, y, z and r, g, b, a), which
     :mod:`cdr` encodes directly.
     """
-    if not -seq.num_frames <= frame < seq.num_frames:
-        raise SequenceError(f"frame {frame} out of range for a {seq.num_frames}-frame sequence")
-    return next(marker_array_dicts(seq, [time_ns], frame_id, frames=[frame % seq.num_frames],
+    return next(marker_array_dicts(seq, [time_ns], frame_id, frames=[_frame_index(seq, frame)],
                                    object_triangles=object_triangles))
 
 
