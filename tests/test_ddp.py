@@ -1,9 +1,10 @@
 """Data-parallel training: 2 CPU processes on gloo (< 60 s).
 
-Each test launches real processes with the torchrun environment (RANK,
-WORLD_SIZE, MASTER_ADDR=127.0.0.1, a free MASTER_PORT): one by starting the two
-ranks by hand, so each can dump its final parameters, one through torchrun
-and the ``genhoi train`` CLI.
+Both tests launch real processes through torchrun (MASTER_ADDR=127.0.0.1, a
+free MASTER_PORT): one runs a worker script, so each rank can dump its final
+parameters, one runs the ``genhoi train`` CLI. torchrun's agent hosts the
+rendezvous store, as in a user's run; with ranks started by hand rank 0 hosts
+it, and a rank 0 that exits first once made its peer abort in gloo's teardown.
 """
 
 from __future__ import annotations
@@ -23,6 +24,7 @@ REPO = Path(__file__).resolve().parents[1]
 TIMEOUT_S = 120
 
 WORKER = textwrap.dedent("""
+    import os
     import sys
     import torch
     torch.set_num_threads(1)
@@ -33,12 +35,13 @@ WORKER = textwrap.dedent("""
         sa_layers=(MSGLayerSpec(num_centroids=16, radii=(0.3,), num_samples=(8,), mlps=((16,),)),),
         global_mlp=(32,), name="tiny_test")
     from genhoi_core.training import train_contactdm
-    data, out, dump = sys.argv[1:4]
+    data, out, dump_dir = sys.argv[1:4]
     config = cdm.ContactDMConfig(d_model=32, num_layers=1, num_heads=2, pointnet="tiny", contact_feature_dim=32)
     result = train_contactdm(data, out, config=config, steps=4, batch_size=1, seed=0, progress=False,
                              log_every=2, ema_start_step=1, ema_update_every=1)
     assert result.ranks_in_sync, "ranks drifted apart"
-    save_file({k: v.contiguous() for k, v in result.model.state_dict().items()}, dump)
+    save_file({k: v.contiguous() for k, v in result.model.state_dict().items()},
+              os.path.join(dump_dir, f"rank{os.environ['RANK']}.st"))
 """)
 
 
@@ -48,12 +51,14 @@ def _free_port() -> int:
         return sock.getsockname()[1]
 
 
-def _env(rank: int | None, port: int) -> dict[str, str]:
-    env = {**os.environ, "MASTER_ADDR": "127.0.0.1", "MASTER_PORT": str(port), "OMP_NUM_THREADS": "1",
-           "PYTHONPATH": os.pathsep.join([str(REPO), os.environ.get("PYTHONPATH", "")])}
-    if rank is not None:
-        env.update({"RANK": str(rank), "LOCAL_RANK": str(rank), "WORLD_SIZE": "2", "LOCAL_WORLD_SIZE": "2"})
-    return env
+def _env(port: int) -> dict[str, str]:
+    return {**os.environ, "MASTER_ADDR": "127.0.0.1", "MASTER_PORT": str(port), "OMP_NUM_THREADS": "1",
+            "PYTHONPATH": os.pathsep.join([str(REPO), os.environ.get("PYTHONPATH", "")])}
+
+
+def _torchrun(port: int) -> list[str]:
+    return [sys.executable, "-m", "torch.distributed.run", "--nproc_per_node=2", "--master_addr=127.0.0.1",
+            f"--master_port={port}"]
 
 
 def _wait(procs, what):
@@ -76,10 +81,9 @@ def test_two_gloo_ranks_stay_identical(data_dir, tmp_path):
     script = tmp_path / "worker.py"
     script.write_text(WORKER)
     out, port = tmp_path / "ckpt", _free_port()
-    procs = [subprocess.Popen([sys.executable, str(script), str(data_dir), str(out), str(tmp_path / f"rank{r}.st")],
-                              env=_env(r, port), cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                              text=True) for r in range(2)]
-    _wait(procs, "DDP worker")
+    cmd = _torchrun(port) + [str(script), str(data_dir), str(out), str(tmp_path)]
+    _wait([subprocess.Popen(cmd, env=_env(port), cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                            text=True)], "DDP worker")
     rank0, rank1 = load_file(str(tmp_path / "rank0.st")), load_file(str(tmp_path / "rank1.st"))
     assert rank0.keys() == rank1.keys()
     assert all(torch.equal(rank0[k], rank1[k]) for k in rank0), "DDP ranks ended with different parameters"
@@ -101,10 +105,9 @@ def test_torchrun_cli(data_dir, tmp_path):
     config = tmp_path / "tiny_prior.json"
     config.write_text(ContactDMConfig.without_contact_awareness(d_model=32, num_layers=1, num_heads=2).to_json())
     out, port = tmp_path / "prior", _free_port()
-    cmd = [sys.executable, "-m", "torch.distributed.run", "--nproc_per_node=2", "--master_addr=127.0.0.1",
-           f"--master_port={port}", "-m", "genhoi_core.cli", "train", "prior", "--data", str(data_dir),
-           "--config", str(config), "--out", str(out), "--steps", "3", "--batch-size", "1", "--no-progress"]
-    (output,) = _wait([subprocess.Popen(cmd, env=_env(None, port), cwd=tmp_path, stdout=subprocess.PIPE,
+    cmd = _torchrun(port) + ["-m", "genhoi_core.cli", "train", "prior", "--data", str(data_dir),
+                             "--config", str(config), "--out", str(out), "--steps", "3", "--batch-size", "1", "--no-progress"]
+    (output,) = _wait([subprocess.Popen(cmd, env=_env(port), cwd=tmp_path, stdout=subprocess.PIPE,
                                         stderr=subprocess.STDOUT, text=True)], "torchrun")
     assert output.count("genhoi train prior: done at step 3/3") == 1, output[-4000:]  # rank 0 only
     meta = json.loads((out / "config.json").read_text())
