@@ -48,3 +48,26 @@ def test_centre_is_a_residual_from_the_hands(model):
 def test_bad_inputs_get_clear_errors(model, change, message):
     with pytest.raises(GenHOIError, match=message):
         model(*change(*inputs()))
+
+
+def _loss_batch(rot, symmetries):
+    human, keypoints, text, hands = inputs(batch=1, keypoints=300)
+    return {"human_points": human, "object_keypoints": keypoints, "text_emb": text, "hand_joints": hands,
+            "object_rot": rot, "object_pos": torch.tensor([[0.4, 0.0, 0.1]]),
+            "object_symmetries": symmetries}
+
+
+def test_keypoint_loss_is_the_same_for_every_symmetric_equivalent_of_the_ground_truth(model):
+    half_turn = torch.diag(torch.tensor([-1.0, -1.0, 1.0]))  # 180 degrees about z: a box's symmetry
+    group = torch.stack([torch.eye(3), half_turn, torch.eye(3)])[None]  # padded with an identity
+    rot = torch.tensor([[[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]]])
+
+    def loss(rotation, symmetries):
+        total, parts = model.loss(_loss_batch(rotation, symmetries), generator=torch.Generator().manual_seed(0))
+        return float(total), parts["keypoints_m2"]
+
+    same, turned = loss(rot, group), loss(rot @ half_turn, group)
+    assert same[1] == pytest.approx(turned[1], rel=1e-6)
+    plain, plain_turned = loss(rot, group[:, :1]), loss(rot @ half_turn, group[:, :1])
+    assert plain_turned[1] != pytest.approx(plain[1], rel=1e-4)  # without the group the two differ
+    assert same[1] == pytest.approx(min(plain[1], plain_turned[1]), rel=1e-6)

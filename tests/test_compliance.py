@@ -120,3 +120,20 @@ def test_symmetric_o_obj():
     assert object_rotation_error_symmetric(pred, gt, group) <= object_rotation_error(pred, gt)
     with pytest.raises(GenHOIError, match="symmetry group"):
         object_rotation_error_symmetric(pred, gt, rng.normal(size=(3, 3)))
+
+
+@pytest.mark.parametrize("name, floor", [("box_00", 2 * np.sqrt(2) / 2), ("chair_00", 0.0),
+                                         ("cylinder_00", (2 + 2 * np.sqrt(2) + 2) / 4), ("stool_01", 1.7071)])
+def test_quarter_turn_floor_of_library_objects(name, floor):
+    from genhoi_core.metrics.symmetry import quarter_turn_floor
+
+    assert quarter_turn_floor(symmetry_group(get_object(name).mesh)) == pytest.approx(floor, abs=1e-4)
+
+
+def test_quarter_turn_floor_is_what_guessing_one_of_the_equivalent_sides_scores():
+    from genhoi_core.metrics.symmetry import quarter_turn_floor
+
+    group = symmetry_group(get_object("box_00").mesh)  # 180 degrees about z: two sides look alike
+    gt = np.stack([np.eye(3), group[[np.allclose(g, np.diag([-1.0, -1, 1])) for g in group].index(True)]])
+    guess = np.eye(3)[None].repeat(2, 0)  # always the first side: right half the time
+    assert object_rotation_error(guess, gt) == pytest.approx(quarter_turn_floor(group), abs=1e-9)

@@ -24,6 +24,7 @@ from genhoi_core.body import BodySurface
 from genhoi_core.data.store import HOIStore
 from genhoi_core.geometry.bps import bps_encode, make_basis
 from genhoi_core.geometry.pointops import farthest_point_sample, index_points
+from genhoi_core.metrics.symmetry import MAX_GROUP_SIZE as MAX_SYMMETRIES, symmetry_group
 
 CA_OBJECT_POINTS = 500  # M_o: farthest object points per keyframe (paper Sec. 3.3)
 CA_HUMAN_POINTS = 1000  # M_h: human points nearest the object per keyframe
@@ -225,6 +226,7 @@ class AnchorFrameDataset(Dataset):
         self.geometry = ObjectGeometryCache(seed=seed)
         self.geometry.prefetch([s.object_mesh for s in self.cache.sequences])
         self._rng = torch.Generator().manual_seed(seed)
+        self._symmetry_cache: dict[str, torch.Tensor] = {}
         self.samples = []  # (sequence position, frame)
         self._global_rot = self._global_rotations()
         for s_i, seq in enumerate(self.cache.sequences):
@@ -282,7 +284,18 @@ class AnchorFrameDataset(Dataset):
             "hand_contact": torch.as_tensor(seq.contacts[t, :2]),
             "hand_joints": torch.as_tensor(frame.to_canonical_points(
                 seq.joints[t, [skeleton.LEFT_HAND, skeleton.RIGHT_HAND]]), dtype=torch.float32),
+            "object_symmetries": self._symmetries(seq.object_mesh),
         }
+
+    def _symmetries(self, mesh) -> torch.Tensor:
+        """(MAX_SYMMETRIES, 3, 3): the mesh's symmetry group, padded with identities (for the keypoint loss)."""
+        key = mesh.sha256
+        if key not in self._symmetry_cache:
+            group = torch.as_tensor(symmetry_group(mesh), dtype=torch.float32)
+            padded = torch.eye(3).repeat(MAX_SYMMETRIES, 1, 1)
+            padded[:len(group)] = group
+            self._symmetry_cache[key] = padded
+        return self._symmetry_cache[key]
 
 
 def text_embedding_table(texts, encoder) -> dict[str, torch.Tensor]:

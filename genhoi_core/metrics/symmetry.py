@@ -19,7 +19,7 @@ from functools import lru_cache
 
 import numpy as np
 
-__all__ = ["symmetry_group"]
+__all__ = ["MAX_GROUP_SIZE", "quarter_turn_floor", "symmetry_group"]
 
 _YAW_STEP_DEG = 10.0  # deg; resolution of symmetries about the vertical axis
 _SAMPLES = 800  # surface points moved by each candidate
@@ -53,6 +53,7 @@ def _candidates() -> np.ndarray:
 
 
 _CANDIDATES = _candidates()
+MAX_GROUP_SIZE = len(_CANDIDATES)  # the most rotations :func:`symmetry_group` can return (a sphere's)
 
 
 @lru_cache(maxsize=256)
@@ -85,3 +86,31 @@ def symmetry_group(mesh) -> np.ndarray:
     v = np.ascontiguousarray(np.asarray(mesh.vertices, np.float64))
     f = np.ascontiguousarray(np.asarray(mesh.faces, np.int64))
     return _group_cached(str(getattr(mesh, "sha256", "")), v.tobytes(), f.tobytes())
+
+
+def quarter_turns(group) -> list[int]:
+    """The quarter turns about the vertical axis (0-3, in units of 90 degrees) that are in ``group``."""
+    group = np.asarray(group, np.float64)
+    turns = []
+    for k in range(4):
+        c, s = np.cos(k * np.pi / 2), np.sin(k * np.pi / 2)
+        rz = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+        if np.abs(group - rz).max(axis=(1, 2)).min() < 1e-6:
+            turns.append(k)
+    return turns
+
+
+def quarter_turn_floor(group) -> float:
+    """The lowest expected O_obj of any predictor that cannot tell the object's quarter turns apart.
+
+    The data generator draws the object's yaw relative to the body from the four approach sides
+    (``data.interactions``: a multiple of 90 degrees, +-7 degrees) among those its extents allow.
+    Sides that a quarter turn in ``group`` maps onto each other have the same extents, so they are
+    equally likely, and they pose the same surface: nothing in the input tells them apart. Against
+    an outcome drawn uniformly from those n sides the best guess is one of them, with expected
+    ``||I - R_pred R_gt^T||_F`` of ``mean_q 2*sqrt(2)*|sin(q*45 deg)|`` over the n turns q:
+    0 (n = 1), 1.41 (n = 2), 1.71 (n = 4). The +-7 degree jitter adds to it.
+    """
+    turns = quarter_turns(group)
+    norm = [2.0 * np.sqrt(2.0) * abs(np.sin(q * np.pi / 4)) for q in turns]
+    return float(np.mean(norm))

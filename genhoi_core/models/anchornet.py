@@ -47,6 +47,12 @@ class AnchorNetConfig(JsonConfig):
     center_loss_weight: float = 10.0  # Object Pop-up's weights
     offset_loss_weight: float = 1000.0
     center_jitter_m: float = 0.05  # training: KNN around the true centre plus this noise (metres, std)
+    # Keypoint loss against the closest of the ground truth's symmetric equivalents (the batch's
+    # ``object_symmetries``): a box turned by 180 degrees poses the same surface, and a plain L2
+    # pulls the keypoints to the mean of the equivalents, a shrunken object with no definite turn.
+    symmetric_keypoint_loss: bool = True
+
+    LOSS_FIELDS = ("center_loss_weight", "offset_loss_weight", "center_jitter_m", "symmetric_keypoint_loss")
 
     def __post_init__(self):
         if self.pointnet not in POINTNET_CONFIGS:
@@ -129,13 +135,24 @@ class AnchorNet(nn.Module):
         return {"center": pred_center, "keypoints": moved, "rotation": rotation, "translation": translation}
 
     def loss(self, batch: dict[str, torch.Tensor], *, generator: torch.Generator | None = None):
-        """Object Pop-up loss: 10 x centre L2 + 1000 x keypoint L2 (metres^2)."""
+        """Object Pop-up loss: 10 x centre L2 + 1000 x keypoint L2 (metres^2).
+
+        With ``symmetric_keypoint_loss`` and ``object_symmetries`` in the batch ((B, G, 3, 3),
+        object frame, padded with identities) the keypoint term of each item is the minimum over
+        its symmetry group S of ``mean_i ||moved_i - (R S k_i + t)||^2``.
+        """
         kp = batch["object_keypoints"]
-        target = kp @ batch["object_rot"].transpose(1, 2) + batch["object_pos"][:, None]
+        rot = batch["object_rot"]
+        symmetries = batch.get("object_symmetries") if self.config.symmetric_keypoint_loss else None
+        if symmetries is None:
+            symmetries = torch.eye(3, dtype=rot.dtype, device=rot.device).expand(len(rot), 1, 3, 3)
+        posed = rot[:, None] @ symmetries  # (B, G, 3, 3): R S, every equivalent ground-truth rotation
+        targets = torch.einsum("bmj,bgij->bgmi", kp, posed) + batch["object_pos"][:, None, None]
         jitter = torch.randn(batch["object_pos"].shape, generator=generator) * self.config.center_jitter_m
         out = self(batch["human_points"], kp, batch["text_emb"], batch["hand_joints"],
                    center=batch["object_pos"] + jitter.to(kp))
         center_loss = ((out["center"] - batch["object_pos"]) ** 2).sum(-1).mean()
-        offset_loss = ((out["keypoints"] - target) ** 2).sum(-1).mean()
+        per_equivalent = ((out["keypoints"][:, None] - targets) ** 2).sum(-1).mean(-1)  # (B, G)
+        offset_loss = per_equivalent.min(dim=1).values.mean()
         total = self.config.center_loss_weight * center_loss + self.config.offset_loss_weight * offset_loss
         return total, {"center_m2": float(center_loss.detach()), "keypoints_m2": float(offset_loss.detach())}

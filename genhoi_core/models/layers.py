@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import json
 import math
-from dataclasses import asdict, fields
+from dataclasses import asdict, fields, replace
+from typing import ClassVar
 
 import torch
 from torch import nn
@@ -62,6 +63,16 @@ _MAX_CONFIG_INT = 2**20  # no size, count or step field of a genhoi model config
 
 class JsonConfig:
     """Mixin for model-config dataclasses: the JSON saved beside the weights."""
+
+    # Fields that only shape the loss, not the network: a fine-tuning run may change them.
+    LOSS_FIELDS: ClassVar[tuple[str, ...]] = ()
+
+    def same_network(self, other) -> bool:
+        """Whether ``other`` describes the same network (equal apart from :attr:`LOSS_FIELDS`)."""
+        if type(other) is not type(self):
+            return False
+        loss = {name: getattr(self, name) for name in self.LOSS_FIELDS}
+        return replace(other, **loss) == self
 
     def to_json(self) -> str:
         return json.dumps(asdict(self), indent=2, sort_keys=True)

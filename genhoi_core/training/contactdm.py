@@ -112,11 +112,14 @@ def _build_dataset(data_dir, config: ContactDMConfig, dist: DistContext, normali
 
 
 def initial_weights(init_from, *, kind: str, config):
-    """(state dict, normaliser or None) of a checkpoint to fine-tune from; its config must equal ``config``."""
+    """(state dict, normaliser or None) of a checkpoint to fine-tune from; its network must be ``config``'s.
+
+    Loss-only fields (``config.LOSS_FIELDS``) may differ: the run's own are used.
+    """
     from genhoi_core.models.loading import load_model
 
     model, init_config, extras = load_model(init_from, kind=kind)
-    if init_config != config:
+    if not config.same_network(init_config):
         raise TrainingError(f"--init {init_from}: its config differs from this run's ({init_config} vs {config})")
     return {k: v.detach().clone() for k, v in model.state_dict().items()}, extras.get("normalizer")
 
