@@ -28,7 +28,7 @@ FLOOR_TOL = 0.01  # m; "on the floor" for the object's lowest vertex; nothing of
 MAX_FOOT_GAP = 0.02  # m; a planted foot's lowest surface point: the ankle is at 8 cm for every body size,
 #   so the capsule foot of a small body sits up to ~1.3 cm above the floor (same in the sequences)
 SEQUENCE_ITEM_KEYS = {"human_points", "object_keypoints", "object_rot", "object_pos", "text_emb", "hand_contact",
-                      "hand_joints"}
+                      "hand_joints", "object_symmetries"}
 
 
 def _posed(seq):
