@@ -71,3 +71,9 @@ def test_keypoint_loss_is_the_same_for_every_symmetric_equivalent_of_the_ground_
     plain, plain_turned = loss(rot, group[:, :1]), loss(rot @ half_turn, group[:, :1])
     assert plain_turned[1] != pytest.approx(plain[1], rel=1e-4)  # without the group the two differ
     assert same[1] == pytest.approx(min(plain[1], plain_turned[1]), rel=1e-6)
+
+
+def test_fine_tuning_may_change_the_loss_but_not_the_network():
+    base = AnchorNetConfig.small()
+    assert base.same_network(AnchorNetConfig.small(symmetric_keypoint_loss=False, offset_loss_weight=10.0))
+    assert not base.same_network(AnchorNetConfig.small(feature_dim=64))

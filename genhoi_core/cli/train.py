@@ -131,7 +131,8 @@ def add_parser(subparsers) -> None:
                        help="continue the checkpoint in --out from its saved step (optimizer, EMA and data "
                             "order included); without it an existing checkpoint is never overwritten")
         p.add_argument("--init", default=None, metavar="DIR",
-                       help="fine-tune from this checkpoint (same kind and config; e.g. the shipped "
+                       help="fine-tune from this checkpoint (same kind and network config; loss weights may "
+                            "differ; e.g. the shipped "
                             "genhoi_core/weights/contactdm_small); ignored with --resume (default: random init)")
         p.add_argument("--max-minutes", type=_non_negative_float, default=None, metavar="M",
                        help="wall-clock budget of this run in minutes: stop, save and exit 0 when it is spent "

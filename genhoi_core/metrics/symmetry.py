@@ -19,7 +19,7 @@ from functools import lru_cache
 
 import numpy as np
 
-__all__ = ["MAX_GROUP_SIZE", "quarter_turn_floor", "symmetry_group"]
+__all__ = ["MAX_GROUP_SIZE", "quarter_turn_floor", "quarter_turns", "symmetry_group"]
 
 _YAW_STEP_DEG = 10.0  # deg; resolution of symmetries about the vertical axis
 _SAMPLES = 800  # surface points moved by each candidate
