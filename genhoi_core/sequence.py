@@ -240,7 +240,7 @@ def _npy_shape(archive: zipfile.ZipFile, info: zipfile.ZipInfo, path: Path) -> t
                 shape, _, dtype = np.lib.format.read_array_header_1_0(member)
             else:
                 shape, _, dtype = np.lib.format.read_array_header_2_0(member)
-    except (ValueError, OSError, EOFError, zipfile.BadZipFile, zlib.error) as err:
+    except (ValueError, OSError, EOFError, zipfile.BadZipFile, zlib.error, NotImplementedError) as err:
         raise FileFormatError(f"{path}: member {info.filename} is not a .npy array: {err}") from None
     if dtype.hasobject:
         raise FileFormatError(f"{path}: member {info.filename} holds Python objects; refused (no pickle)")
@@ -261,7 +261,7 @@ def check_npz_size(path: str | os.PathLike) -> None:
     try:
         with zipfile.ZipFile(path) as archive:
             _check_inflated_size(path, archive.infolist())
-    except (zipfile.BadZipFile, zipfile.LargeZipFile, OSError, EOFError, ValueError) as err:
+    except (zipfile.BadZipFile, zipfile.LargeZipFile, OSError, EOFError, ValueError, NotImplementedError) as err:
         if isinstance(err, FileFormatError):
             raise
         raise FileFormatError(f"{path} is not a readable .npz file (truncated or corrupt?): {err}") from None
@@ -287,7 +287,9 @@ def _read_limited_npz(path: Path) -> tuple[dict, dict]:
                     raise SequenceError(f"{path}: {name} has {shape[0]} frames, over the limit of {MAX_FRAMES}")
             with np.load(path, allow_pickle=False) as data:
                 contents = {key: data[key] for key in data.files if key != "header"}
-    except (zipfile.BadZipFile, zipfile.LargeZipFile, zlib.error, ValueError, OSError, EOFError, KeyError) as err:
+    # NotImplementedError: zipfile's answer to a member whose compression-method field is corrupt.
+    except (zipfile.BadZipFile, zipfile.LargeZipFile, zlib.error, ValueError, OSError, EOFError, KeyError,
+            NotImplementedError) as err:
         if isinstance(err, (FileFormatError, SequenceError)):
             raise
         raise FileFormatError(f"{path} is not a readable .npz file (truncated or corrupt?): {err}") from None

@@ -63,6 +63,8 @@ def _mutate(data: bytes, ops) -> bytes:
 @_SETTINGS
 @given(mutations)
 @example([("flip", 0.25, b"\x00")])  # found by this test: a corrupt deflate stream raised zlib.error
+@example([("insert", 0.0, b"\x00"), ("insert", 0.0, b"\x00" * 12), ("flip", 0.8515625, b"\x00")])  # and:
+# a corrupt compression-method field made zipfile raise NotImplementedError
 def test_mutated_sequence_files_load_or_raise_genhoi_errors(tmp_path_factory, ops):
     path = tmp_path_factory.mktemp("npz") / "s.npz"
     path.write_bytes(_mutate(_NPZ, ops))
