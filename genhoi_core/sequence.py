@@ -231,6 +231,12 @@ class HOISequence:
                    metadata=metadata)
 
 
+# What reading a corrupt or truncated .npz can raise (NotImplementedError: zipfile's answer to a
+# member whose compression-method field is corrupt).
+_ZIP_READ_ERRORS = (zipfile.BadZipFile, zipfile.LargeZipFile, zlib.error, ValueError, OSError, EOFError,
+                    NotImplementedError)
+
+
 def _npy_shape(archive: zipfile.ZipFile, info: zipfile.ZipInfo, path: Path) -> tuple:
     """Shape of one .npy member from its header alone (no array data is read)."""
     try:
@@ -240,7 +246,7 @@ def _npy_shape(archive: zipfile.ZipFile, info: zipfile.ZipInfo, path: Path) -> t
                 shape, _, dtype = np.lib.format.read_array_header_1_0(member)
             else:
                 shape, _, dtype = np.lib.format.read_array_header_2_0(member)
-    except (ValueError, OSError, EOFError, zipfile.BadZipFile, zlib.error, NotImplementedError) as err:
+    except _ZIP_READ_ERRORS as err:
         raise FileFormatError(f"{path}: member {info.filename} is not a .npy array: {err}") from None
     if dtype.hasobject:
         raise FileFormatError(f"{path}: member {info.filename} holds Python objects; refused (no pickle)")
@@ -261,7 +267,7 @@ def check_npz_size(path: str | os.PathLike) -> None:
     try:
         with zipfile.ZipFile(path) as archive:
             _check_inflated_size(path, archive.infolist())
-    except (zipfile.BadZipFile, zipfile.LargeZipFile, OSError, EOFError, ValueError, NotImplementedError) as err:
+    except _ZIP_READ_ERRORS as err:
         if isinstance(err, FileFormatError):
             raise
         raise FileFormatError(f"{path} is not a readable .npz file (truncated or corrupt?): {err}") from None
@@ -287,9 +293,7 @@ def _read_limited_npz(path: Path) -> tuple[dict, dict]:
                     raise SequenceError(f"{path}: {name} has {shape[0]} frames, over the limit of {MAX_FRAMES}")
             with np.load(path, allow_pickle=False) as data:
                 contents = {key: data[key] for key in data.files if key != "header"}
-    # NotImplementedError: zipfile's answer to a member whose compression-method field is corrupt.
-    except (zipfile.BadZipFile, zipfile.LargeZipFile, zlib.error, ValueError, OSError, EOFError, KeyError,
-            NotImplementedError) as err:
+    except (*_ZIP_READ_ERRORS, KeyError) as err:
         if isinstance(err, (FileFormatError, SequenceError)):
             raise
         raise FileFormatError(f"{path} is not a readable .npz file (truncated or corrupt?): {err}") from None

@@ -105,8 +105,8 @@ def test_torchrun_cli(data_dir, tmp_path):
     config = tmp_path / "tiny_prior.json"
     config.write_text(ContactDMConfig.without_contact_awareness(d_model=32, num_layers=1, num_heads=2).to_json())
     out, port = tmp_path / "prior", _free_port()
-    cmd = _torchrun(port) + ["-m", "genhoi_core.cli", "train", "prior", "--data", str(data_dir),
-                             "--config", str(config), "--out", str(out), "--steps", "3", "--batch-size", "1", "--no-progress"]
+    cmd = _torchrun(port) + ["-m", "genhoi_core.cli", "train", "prior", "--data", str(data_dir), "--config",
+                             str(config), "--out", str(out), "--steps", "3", "--batch-size", "1", "--no-progress"]
     (output,) = _wait([subprocess.Popen(cmd, env=_env(port), cwd=tmp_path, stdout=subprocess.PIPE,
                                         stderr=subprocess.STDOUT, text=True)], "torchrun")
     assert output.count("genhoi train prior: done at step 3/3") == 1, output[-4000:]  # rank 0 only

@@ -90,14 +90,12 @@ def symmetry_group(mesh) -> np.ndarray:
 
 def quarter_turns(group) -> list[int]:
     """The quarter turns about the vertical axis (0-3, in units of 90 degrees) that are in ``group``."""
+    from genhoi_core.data.motion import rot_z
+
     group = np.asarray(group, np.float64)
-    turns = []
-    for k in range(4):
-        c, s = np.cos(k * np.pi / 2), np.sin(k * np.pi / 2)
-        rz = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-        if np.abs(group - rz).max(axis=(1, 2)).min() < 1e-6:
-            turns.append(k)
-    return turns
+    turns = rot_z(np.arange(4) * np.pi / 2)  # (4, 3, 3)
+    distance = np.abs(group[None] - turns[:, None]).max(axis=(2, 3)).min(axis=1)  # to the nearest group element
+    return [int(k) for k in np.flatnonzero(distance < 1e-6)]
 
 
 def quarter_turn_floor(group) -> float:

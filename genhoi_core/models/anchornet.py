@@ -146,6 +146,10 @@ class AnchorNet(nn.Module):
         symmetries = batch.get("object_symmetries") if self.config.symmetric_keypoint_loss else None
         if symmetries is None:
             symmetries = torch.eye(3, dtype=rot.dtype, device=rot.device).expand(len(rot), 1, 3, 3)
+        else:  # drop the padding columns that are the identity for every item (the identity itself stays first)
+            eye = torch.eye(3, dtype=symmetries.dtype, device=symmetries.device)
+            used = (symmetries - eye).abs().amax(dim=(0, 2, 3)) > 0
+            symmetries = symmetries[:, :int(used.nonzero().max()) + 1] if used.any() else symmetries[:, :1]
         posed = rot[:, None] @ symmetries  # (B, G, 3, 3): R S, every equivalent ground-truth rotation
         targets = torch.einsum("bmj,bgij->bgmi", kp, posed) + batch["object_pos"][:, None, None]
         jitter = torch.randn(batch["object_pos"].shape, generator=generator) * self.config.center_jitter_m
