@@ -3,7 +3,7 @@
 A library is a compact .npz of human motions (root + local rotations + body
 proportions) with every paraphrase of their descriptions and its sentence
 embedding, and (format 2) the interaction type of each motion and the size of
-the object it was made for. ``retrieve`` returns the motions whose description
+the object it was made for, and (format 3) which foot kicks in it and when. ``retrieve`` returns the motions whose description
 is closest in cosine similarity to the query embedding; given the type the text
 asks for and the user's object size, it keeps the motions of that type and ranks
 them by how well their object's size matches too: a motion that reaches for a
@@ -26,7 +26,8 @@ from genhoi_core.errors import FileFormatError
 from genhoi_core.fileio import atomic_open
 from genhoi_core.sequence import HOISequence, check_fps
 
-LIBRARY_FORMAT_VERSION = 2  # 2 adds interactions and object_sizes; version 1 files still load
+LIBRARY_FORMAT_VERSION = 3  # 2 adds interactions and object_sizes, 3 foot_contacts; versions 1-2 still load
+_NO_FOOT_CONTACT = (-1, -1, -1)  # foot_contacts row of a motion in which no foot drives the object
 SIZE_WEIGHT = 0.5  # retrieval score = cosine similarity - SIZE_WEIGHT * |log size ratio| (summed over 3 axes)
 MAX_LIBRARY_BYTES = 1024 * 2**20  # bytes, file and decompressed size of a library (the shipped one is 2.8 MB)
 
@@ -43,6 +44,9 @@ class MotionLibrary:
     fps: float = 30.0
     interactions: np.ndarray | None = None  # (N,) interaction type of each motion (format 2)
     object_sizes: np.ndarray | None = None  # (N, 3) m: its object's larger and smaller horizontal extent, height
+    # (N, 3) int (format 3): [foot (0 left, 1 right), c0, c1], the kicking foot on the object for frames
+    # c0 <= t < c1 (the generator's ``foot_contact_interval``); -1 in every column for a motion without a kick
+    foot_contacts: np.ndarray | None = None
 
     @classmethod
     def from_sequences(cls, sequences: list[HOISequence], encoder) -> "MotionLibrary":
@@ -54,13 +58,15 @@ class MotionLibrary:
         embeddings = encoder.encode(texts).numpy()
         kinds = [seq.metadata.get("interaction") for seq in sequences]
         sizes = [object_size(seq.object_mesh) if seq.object_mesh is not None else None for seq in sequences]
+        feet = [seq.metadata.get("foot_contact_interval") or _NO_FOOT_CONTACT for seq in sequences]
         return cls(root_pos=np.stack([s.root_pos for s in sequences]),
                    local_rot6d=np.stack([s.local_rot6d for s in sequences]),
                    rest_offsets=np.stack([s.rest_offsets for s in sequences]), texts=texts,
                    text_motion=np.array(owners), embeddings=embeddings.astype(np.float32), encoder=encoder.name,
                    fps=float(sequences[0].fps),
                    interactions=np.array(kinds) if all(kinds) else None,
-                   object_sizes=np.stack(sizes) if all(x is not None for x in sizes) else None)
+                   object_sizes=np.stack(sizes) if all(x is not None for x in sizes) else None,
+                   foot_contacts=np.array(feet, np.int64).reshape(len(sequences), 3))
 
     def save(self, path: str | os.PathLike) -> None:
         with atomic_open(path) as stream:
@@ -74,10 +80,13 @@ class MotionLibrary:
                             fps=self.fps, **self._format_2_arrays())
 
     def _format_2_arrays(self) -> dict:
-        if self.interactions is None or self.object_sizes is None:
-            return {}
-        return {"interactions": np.array([str(k) for k in self.interactions]),
-                "object_sizes": np.asarray(self.object_sizes, np.float32)}
+        arrays = {}
+        if self.interactions is not None and self.object_sizes is not None:
+            arrays.update(interactions=np.array([str(k) for k in self.interactions]),
+                          object_sizes=np.asarray(self.object_sizes, np.float32))
+        if self.foot_contacts is not None:
+            arrays["foot_contacts"] = np.asarray(self.foot_contacts, np.int64)
+        return arrays
 
     @classmethod
     def load(cls, path: str | os.PathLike) -> "MotionLibrary":
@@ -98,9 +107,9 @@ class MotionLibrary:
                 raise FileFormatError(f"motion library {path} decompresses to {inflated} bytes, over the limit of "
                                       f"{MAX_LIBRARY_BYTES}")
             with np.load(path, allow_pickle=False) as data:
-                if int(data["version"]) not in (1, LIBRARY_FORMAT_VERSION):
+                if int(data["version"]) not in range(1, LIBRARY_FORMAT_VERSION + 1):
                     raise FileFormatError(f"{path}: motion library version {int(data['version'])}, "
-                                          f"expected 1 or {LIBRARY_FORMAT_VERSION}")
+                                          f"expected 1 to {LIBRARY_FORMAT_VERSION}")
                 typed = "interactions" in data.files and "object_sizes" in data.files
                 library = cls(root_pos=data["root_pos"].astype(np.float32),
                               local_rot6d=data["local_rot6d"].astype(np.float32),
@@ -108,7 +117,8 @@ class MotionLibrary:
                               text_motion=data["text_motion"], embeddings=data["embeddings"].astype(np.float32),
                               encoder=str(data["encoder"]), fps=float(data["fps"]),
                               interactions=np.array([str(k) for k in data["interactions"]]) if typed else None,
-                              object_sizes=data["object_sizes"].astype(np.float64) if typed else None)
+                              object_sizes=data["object_sizes"].astype(np.float64) if typed else None,
+                              foot_contacts=data["foot_contacts"] if "foot_contacts" in data.files else None)
         except FileFormatError:
             raise
         except (OSError, KeyError, ValueError, TypeError, EOFError, zipfile.BadZipFile, zlib.error) as err:
@@ -135,6 +145,12 @@ class MotionLibrary:
                 self.interactions is not None and (self.interactions.shape != (n,) or self.object_sizes.shape != (n, 3)
                                                    or not (np.asarray(self.object_sizes) > 0).all())):
             raise FileFormatError(f"motion library {path}: interactions / object_sizes must describe its {n} motions")
+        if self.foot_contacts is not None and not (
+                self.foot_contacts.shape == (n, 3) and np.issubdtype(self.foot_contacts.dtype, np.integer)
+                and all(tuple(row) == _NO_FOOT_CONTACT or (row[0] in (0, 1) and 0 <= row[1] < row[2])
+                        for row in self.foot_contacts.tolist())):
+            raise FileFormatError(f"motion library {path}: foot_contacts must be [foot 0/1, c0, c1] with c0 < c1 "
+                                  f"(or -1s) for each of its {n} motions")
         for name in ("root_pos", "local_rot6d", "embeddings", "rest_offsets"):
             if not np.isfinite(getattr(self, name)).all():
                 raise FileFormatError(f"motion library {path}: {name} has NaN/inf values")
@@ -187,6 +203,10 @@ class MotionLibrary:
         metadata = {"retrieved_text": text, "retrieval_score": score, "library_index": index}
         if self.interactions is not None:
             metadata["retrieved_interaction"] = str(self.interactions[index])
+        if self.foot_contacts is not None and self.foot_contacts[index, 0] >= 0:
+            foot, c0, c1 = (int(x) for x in self.foot_contacts[index])
+            if c0 < count:  # the kick is within the requested frames
+                metadata["library_foot_contact"] = [foot, c0, min(c1, count)]
         return HOISequence.from_local_rotations(
             root_pos=self.root_pos[index][frames], local_rot=local, object_pos=np.zeros((count, 3)),
             object_rot=np.tile(np.eye(3), (count, 1, 1)), contacts=np.zeros((count, 4)),

@@ -242,12 +242,16 @@ class GenHOIPipeline:
         t0 = time.perf_counter()
         preparing.join()
         self._report(callback, "finishing", 0, count)
-        finished = [stage3.finish(seq, mesh) if finishing else seq for seq in raw]
+        # A retrieved kick knows its kicking foot and frames: the finishing stage places the object at that foot.
+        finished = [stage3.finish(seq, mesh, foot_contact=motion.metadata.get("library_foot_contact"),
+                                  kick_motion=motion) if finishing else seq for seq, motion in zip(raw, motions)]
         timings["finishing"] = time.perf_counter() - t0
         t0 = time.perf_counter()
         self._report(callback, "verifying", 0, count)
         if verify_physics:
-            results = verify.verify_candidates(finished, mesh=mesh, compliance=_text_rule(interaction))
+            rule = _text_rule(interaction)
+            results = _failed_kicks_refinished(verify.verify_candidates(finished, mesh=mesh, compliance=rule), raw,
+                                               motions, mesh, rule)
         else:
             results = [verify.CandidateResult(index=i, sequence=s, report=None, score=math.inf)
                        for i, s in enumerate(finished)]
@@ -411,6 +415,27 @@ def _text_rule(interaction: str):
     from genhoi_core.metrics import compliance
 
     return lambda sequence: compliance.text_compliance(sequence, interaction=interaction)
+
+
+def _failed_kicks_refinished(results, raw, motions, mesh, rule):
+    """``results`` where each kicked candidate that fails the check is finished again, first with the
+    check's own soft contacts for the kicked object (rigid ones can send a rolling object elsewhere),
+    then without the kick (the object stays where it stands, as for any motion): physics comes before
+    the text, and a foot can wedge an object against the floor (a cone) or pass over it (a disk)
+    where the retrieved kick met a box. The best version is kept (:func:`verify.rank`)."""
+    out = []
+    for result, seq, motion in zip(results, raw, motions):
+        foot_contact = motion.metadata.get("library_foot_contact")
+        retries = ({"foot_contact": foot_contact, "kick_motion": motion, "rigid_kick": False}, {})
+        for options in retries:
+            phases = result.sequence.metadata.get("finishing", {}).get("phases", [])
+            if result.report is None or result.report.plausible or not any(p["mode"] == "kick" for p in phases):
+                break
+            [again] = verify.verify_candidates([stage3.finish(seq, mesh, **options)], mesh=mesh, compliance=rule)
+            again.index = result.index
+            result = min(result, again, key=verify.rank)
+        out.append(result)
+    return out
 
 
 def _concatenate(pieces: list[HOISequence], num_frames: int) -> HOISequence:

@@ -38,6 +38,19 @@ def test_build_is_deterministic_and_independent_of_workers(store, tmp_path):
     assert manifest["num_sequences"] == 6 and manifest["format_version"] == 1
 
 
+def test_a_kick_keeps_its_foot_and_contact_frames(store):
+    """The index records the kicking foot and frames (the motion library needs them), only for kicks."""
+    for i, record in enumerate(store.records):
+        seq = store.sequence(i)
+        if record.interaction == "kick":
+            foot, c0, c1 = record.foot_contact_interval
+            assert foot in (0, 1) and 0 < c0 < c1 < 120
+            assert seq.metadata["foot_contact_interval"] == [foot, c0, c1]
+        else:
+            assert record.foot_contact_interval is None and "foot_contact_interval" not in seq.metadata
+    assert any(r.interaction == "kick" for r in store.records)
+
+
 def test_store_refuses_non_datasets(tmp_path):
     with pytest.raises(FileFormatError, match="not a genhoi dataset"):
         HOIStore(tmp_path)

@@ -27,7 +27,7 @@ class _HashEncoder:
 @pytest.fixture(scope="module")
 def sequences():
     return [generate_sequence(seed, interaction=kind, split="seen")
-            for seed, kind in ((0, "push"), (1, "push"), (2, "lift_carry"), (3, "rotate"))]
+            for seed, kind in ((0, "push"), (1, "push"), (2, "lift_carry"), (3, "rotate"), (5, "kick"))]
 
 
 @pytest.fixture(scope="module")
@@ -36,8 +36,8 @@ def library(sequences):
 
 
 def test_library_knows_each_motions_type_and_object_size(library, sequences):
-    assert library.interactions.tolist() == ["push", "push", "lift_carry", "rotate"]
-    assert library.object_sizes.shape == (4, 3)
+    assert library.interactions.tolist() == ["push", "push", "lift_carry", "rotate", "kick"]
+    assert library.object_sizes.shape == (5, 3)
     np.testing.assert_allclose(library.object_sizes[2], object_size(sequences[2].object_mesh))
     assert (library.object_sizes[:, 0] >= library.object_sizes[:, 1]).all()
 
@@ -55,8 +55,8 @@ def test_retrieval_keeps_the_asked_type_and_prefers_the_closer_size(library, mon
     motions = library.retrieve(query, num_frames=130, interaction="rotate", count=2)
     assert [m.metadata["library_index"] for m in motions] == [3, 3]  # one rotate: repeated
     assert motions[0].metadata["retrieved_interaction"] == "rotate" and motions[0].num_frames == 130
-    everything = library.ranked(query, interaction="kick")  # a type the library lacks: all motions
-    assert sorted(i for i, _, _ in everything) == [0, 1, 2, 3]
+    everything = library.ranked(query, interaction="tip_over")  # a type the library lacks: all motions
+    assert sorted(i for i, _, _ in everything) == [0, 1, 2, 3, 4]
 
 
 def test_typed_library_round_trips_and_version_1_files_still_load(library, tmp_path):
@@ -66,14 +66,38 @@ def test_typed_library_round_trips_and_version_1_files_still_load(library, tmp_p
     assert loaded.interactions.tolist() == library.interactions.tolist()
     np.testing.assert_allclose(loaded.object_sizes, library.object_sizes, rtol=1e-6)
     with np.load(path) as data:
-        old = {k: data[k] for k in data.files if k not in ("interactions", "object_sizes")}
+        old = {k: data[k] for k in data.files if k not in ("interactions", "object_sizes", "foot_contacts")}
     old["version"] = np.array(1)
     np.savez(tmp_path / "v1.npz", **old)
     v1 = MotionLibrary.load(tmp_path / "v1.npz")
-    assert v1.interactions is None and len(v1) == 4
+    assert v1.interactions is None and v1.foot_contacts is None and len(v1) == 5
     query = _HashEncoder().encode(["rotate it"])[0]
     assert len(v1.retrieve(query, num_frames=10, interaction="push", size=np.ones(3), count=3)) == 3
     bad = dict(old, version=np.array(2), interactions=np.array(["push"]), object_sizes=np.ones((1, 3)))
     np.savez(tmp_path / "bad.npz", **bad)
     with pytest.raises(FileFormatError, match="interactions / object_sizes"):
+        MotionLibrary.load(tmp_path / "bad.npz")
+
+
+def test_a_kick_keeps_its_foot_and_contact_frames(library, sequences, tmp_path):
+    """Format 3: the kicking foot and frames of each kick (the finishing stage places the object at that
+    foot), -1s for every other motion; they reach the retrieved motion and survive a round trip."""
+    foot, c0, c1 = sequences[4].metadata["foot_contact_interval"]
+    assert foot in (0, 1) and 0 < c0 < c1 < 120
+    assert library.foot_contacts.tolist() == [[-1, -1, -1]] * 4 + [[foot, c0, c1]]
+    query = _HashEncoder().encode(["kick it"])[0]
+    [kick] = library.retrieve(query, num_frames=120, interaction="kick")
+    assert kick.metadata["library_foot_contact"] == [foot, c0, c1]
+    [short] = library.retrieve(query, num_frames=c0, interaction="kick")  # the kick is past the end
+    assert "library_foot_contact" not in short.metadata
+    [push] = library.retrieve(query, num_frames=120, interaction="push")
+    assert "library_foot_contact" not in push.metadata
+    library.save(tmp_path / "lib.npz")
+    assert MotionLibrary.load(tmp_path / "lib.npz").foot_contacts.tolist() == library.foot_contacts.tolist()
+    with np.load(tmp_path / "lib.npz") as data:
+        arrays = {k: data[k] for k in data.files}
+    arrays["foot_contacts"] = arrays["foot_contacts"].copy()
+    arrays["foot_contacts"][4] = [foot, c1, c0]  # contact ends before it starts
+    np.savez(tmp_path / "bad.npz", **arrays)
+    with pytest.raises(FileFormatError, match="foot_contacts"):
         MotionLibrary.load(tmp_path / "bad.npz")

@@ -83,7 +83,9 @@ def build_dataset(out_dir: str | os.PathLike, *, num: int, seed: int = 0, split:
             records.append({"shard": shard_index, "row": len(shard), "texts": list(meta["texts"]),
                             "interaction": meta["interaction"], "object_name": meta["object_name"],
                             "category": meta["category"], "split": split, "seed": job_seed,
-                            "object_mesh_uri": seq.object_mesh_uri})
+                            "object_mesh_uri": seq.object_mesh_uri,
+                            **({"foot_contact_interval": meta["foot_contact_interval"]}
+                               if "foot_contact_interval" in meta else {})})
             shard.append(seq)
             if len(shard) == SHARD_SIZE:
                 write_shard(out / f"shard_{shard_index:05d}.npz", shard)

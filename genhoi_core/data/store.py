@@ -41,6 +41,9 @@ class DatasetRecord:
     split: str
     seed: int
     object_mesh_uri: str = ""
+    # kick: [foot (0 left, 1 right), c0, c1], the foot on the object for c0 <= t < c1 (absent in data built
+    # before 2026-12-20; scripts/build_motion_library.py regenerates it from the seed)
+    foot_contact_interval: list[int] | None = None
 
 
 @dataclass
@@ -156,7 +159,9 @@ class HOIStore:
                            object_mesh_uri=record.object_mesh_uri,
                            metadata={"texts": record.texts, "interaction": record.interaction,
                                      "object_name": record.object_name, "category": record.category,
-                                     "split": record.split, "seed": record.seed})
+                                     "split": record.split, "seed": record.seed,
+                                     **({"foot_contact_interval": record.foot_contact_interval}
+                                        if record.foot_contact_interval is not None else {})})
 
     @property
     def num_static_poses(self) -> int:

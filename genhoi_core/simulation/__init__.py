@@ -19,7 +19,7 @@ _EXPORTS = {
     "PlausibilityReport": "plausibility", "PlausibilityThresholds": "plausibility", "SimSettings": "plausibility",
     "SimTrace": "plausibility", "check_plausibility": "plausibility",
     "check_plausibility_with_trace": "plausibility", "foot_sliding_cm_per_frame": "plausibility",
-    "prepare_object": "plausibility",
+    "prepare_object": "plausibility", "simulate_object": "plausibility",
 }
 __all__ = sorted(_EXPORTS)
 

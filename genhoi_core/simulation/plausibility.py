@@ -59,6 +59,8 @@ _FOOT_PARTS = (part_index("left_foot"), part_index("right_foot"))
 _FOOT_SLIDING_JOINTS = ((skeleton.LEFT_ANKLE, 0.08), (skeleton.RIGHT_ANKLE, 0.08),
                         (skeleton.LEFT_FOOT, 0.04), (skeleton.RIGHT_FOOT, 0.04))
 _CM = 100.0
+_RIGID_TIMECONST_STEPS = 2.0  # rigid_contacts: contact time constant in time steps (MuJoCo's stable minimum)
+_RIGID_SOLIMP = (0.99, 0.999, 0.001, 0.5, 2.0)  # rigid_contacts: impedance near 1 (as firm as the grasp weld)
 
 
 # ----------------------------------------------------------------------------- parameters
@@ -389,13 +391,28 @@ def _kinematic_pass(sim: sim_model.SimModel, seq, human, obj, th: PlausibilityTh
 
 def _dynamic_pass(sim: sim_model.SimModel, seq, human, obj, th: PlausibilityThresholds,
                   settings: SimSettings, trace: SimTrace) -> None:
+    sim_pos, sim_rot, grasp, trace.substeps_per_frame, trace.timestep_s, trace.unstable = _rollout(
+        sim, seq, human, obj, th, settings)
+    trace.sim_object_pos_m, trace.sim_object_rot, trace.grasp_active = sim_pos, sim_rot, grasp
+    trace.position_error_m = np.linalg.norm(sim_pos - obj[0], axis=1)
+    trace.rotation_error_rad = rotations.rotation_angle(sim_rot, obj[1])
+
+
+def _rollout(sim: sim_model.SimModel, seq, human, obj, th: PlausibilityThresholds, settings: SimSettings,
+             rigid_contacts: bool = False):
+    """The free object under the replayed body: (positions (T, 3), rotations (T, 3, 3), grasp (T, 2),
+    substeps per frame, time step s, unstable). ``rigid_contacts``: every contact as stiff as the
+    time step allows (the model is this rollout's private copy)."""
     positions, _, quats = human
     obj_pos, obj_rot, obj_quat = obj
     m, d = sim.model, sim.data
     num_frames, fps = seq.num_frames, seq.fps
     substeps = max(1, math.ceil((1.0 / fps) / settings.max_timestep_s - 1e-9))
     m.opt.timestep = 1.0 / fps / substeps
-    trace.substeps_per_frame, trace.timestep_s = substeps, float(m.opt.timestep)
+    if rigid_contacts:
+        m.opt.enableflags |= mujoco.mjtEnableBit.mjENBL_OVERRIDE
+        m.opt.o_solref[:] = (_RIGID_TIMECONST_STEPS * m.opt.timestep, 1.0)
+        m.opt.o_solimp[:] = _RIGID_SOLIMP
 
     mujoco.mj_resetData(m, d)
     sim.set_human(positions[0], quats[0])
@@ -461,11 +478,8 @@ def _dynamic_pass(sim: sim_model.SimModel, seq, human, obj, th: PlausibilityThre
         mujoco.mju_quat2Mat(mat, d.qpos[q + 3:q + 7])
         sim_rot[t + 1] = mat.reshape(3, 3)
     grasp[-1] = active
-    trace.unstable = bool(d.warning[mujoco.mjtWarning.mjWARN_BADQACC].number > 0
-                          or not np.isfinite(sim_pos).all())
-    trace.sim_object_pos_m, trace.sim_object_rot, trace.grasp_active = sim_pos, sim_rot, grasp
-    trace.position_error_m = np.linalg.norm(sim_pos - obj_pos, axis=1)
-    trace.rotation_error_rad = rotations.rotation_angle(sim_rot, obj_rot)
+    unstable = bool(d.warning[mujoco.mjtWarning.mjWARN_BADQACC].number > 0 or not np.isfinite(sim_pos).all())
+    return sim_pos, sim_rot, grasp, substeps, float(m.opt.timestep), unstable
 
 
 def _pushed_frames(sim_pos: np.ndarray, target: np.ndarray, grasped: np.ndarray, push_m: float) -> np.ndarray:
@@ -508,6 +522,30 @@ def check_plausibility(seq, *, thresholds: PlausibilityThresholds | None = None,
     """
     return check_plausibility_with_trace(seq, thresholds=thresholds, dynamic=dynamic, mesh=mesh,
                                          settings=settings)[0]
+
+
+def simulate_object(seq, *, mesh=None, settings: SimSettings | None = None,
+                    thresholds: PlausibilityThresholds | None = None, rigid_contacts: bool = False
+                    ) -> tuple[np.ndarray, np.ndarray]:
+    """Where physics takes the object: (T, 3) positions and (T, 3, 3) rotations of the object released
+    at frame 0 (pose and velocity of ``seq``) and moved by gravity, the floor and the replayed body
+    alone, as the dynamic check simulates it (grasp welds gated by the contact labels).
+
+    ``rigid_contacts`` makes every contact as stiff as the time step allows (time constant
+    2 steps, MuJoCo's stable minimum, instead of the default 0.02 s): a kinematic foot pushing a
+    heavy box otherwise sinks centimetres into it, which a real foot does not.
+
+    Raises:
+        GenHOIError: no object mesh, or an unusable mesh / setting.
+    """
+    th = thresholds or PlausibilityThresholds()
+    settings = settings or SimSettings()
+    sim = sim_model.build_model(seq, mesh=mesh, density_kg_m3=settings.density_kg_m3,
+                                max_hulls=int(settings.max_convex_hulls), decomposition=settings.decomposition,
+                                timestep=settings.max_timestep_s, grasp_solref=tuple(settings.grasp_solref))
+    sim_pos, sim_rot, *_ = _rollout(sim, seq, sim_model.human_pose_arrays(seq), _object_trajectory(seq), th,
+                                    settings, rigid_contacts=rigid_contacts)
+    return sim_pos, sim_rot
 
 
 def prepare_object(mesh, *, settings: SimSettings | None = None) -> None:

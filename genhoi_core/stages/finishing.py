@@ -27,6 +27,8 @@ This stage turns the plan into one rigid-body story that every consumer gets:
    two-bone IK, blended in and out over a short reach so no new seam appears. A
    phase the arms cannot reach this way follows the hands' frame instead, and one
    they cannot reach at all is dropped (the object stays at rest).
+   A retrieved motion that kicks (its foot and frames known, ``foot_contact``)
+   has one phase instead: the foot drives the object (:mod:`.foot_drive`).
 5. **Contact labels** are rewritten to the phases, the only frames where a hand
    is placed on the surface.
 
@@ -47,6 +49,7 @@ from genhoi_core.data import motion as M
 from genhoi_core.errors import GenHOIError
 from genhoi_core.geometry.grid_sdf import GridSDF, grid_sdf_of
 from genhoi_core.sequence import HOISequence
+from genhoi_core.stages import foot_drive
 
 LABEL_THRESHOLD = 0.5  # a contact probability above this is a contact
 _HANDS = (skeleton.LEFT_HAND, skeleton.RIGHT_HAND)
@@ -117,7 +120,9 @@ class ContactPhase:
     stop: int
     hands: tuple[int, ...]
     lifts: bool = False
-    mode: str = "object"  # the object's path: "object" (ContactDM's), "hands" (the hands' frame), "foot" (kicked)
+    # The object's path: "object" (ContactDM's), "hands" (the hands' frame), "foot" (ContactDM's, a foot on it),
+    # "kick" (pushed by the kicking foot of a motion that is known to kick, stages.foot_drive).
+    mode: str = "object"
     grasp_local: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))  # (H, 3) object frame
     normal_local: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))  # (H, 3) outward normals
 
@@ -525,7 +530,8 @@ def _rz(angle: np.ndarray) -> np.ndarray:
     return M.rot_z(np.asarray(angle, np.float64))
 
 
-def finish(seq: HOISequence, mesh=None, *, config: FinishingConfig | None = None) -> HOISequence:
+def finish(seq: HOISequence, mesh=None, *, config: FinishingConfig | None = None,
+           foot_contact=None, kick_motion: HOISequence | None = None, rigid_kick: bool = True) -> HOISequence:
     """The finished, contact-consistent version of ``seq`` (see the module docstring).
 
     A held object first takes ContactDM's own path (its placement, lift and turn), with the grasp
@@ -534,14 +540,26 @@ def finish(seq: HOISequence, mesh=None, *, config: FinishingConfig | None = None
     phase) is finished again with the object following the hands' frame instead; one the arms
     cannot reach either way is not faked: it is dropped and the object stays at rest. Such a
     result then fails its text rule, which best-of-N reports.
+
+    ``foot_contact``: ``[foot (0 left, 1 right), c0, c1]`` when the motion is known to kick with that
+    foot for frames c0 <= t < c1 (a retrieved library motion's ``library_foot_contact``): the object is
+    then placed at that foot and pushed by it, and no hand touches it. ``kick_motion``: the motion
+    that kicks (the retrieved one); the kicking leg takes its rotations around the drive
+    (:func:`.foot_drive.with_kicking_leg`). The kicked object then moves as MuJoCo moves it under
+    the finished body, with rigid contacts (``rigid_kick``, a real foot does not sink into what it
+    kicks) or with the check's own soft ones (its path is then the check's to the bit, at the cost of
+    the foot sinking a few centimetres into a heavy object).
     """
     config = config or FinishingConfig()
     mesh = mesh if mesh is not None else seq.object_mesh
     if mesh is None:
         raise FinishingError("finishing needs the object mesh (sequence.object_mesh is None)")
+    drive = foot_drive.FootDrive.of(foot_contact, seq.num_frames)
+    if drive is not None and kick_motion is not None:
+        seq = foot_drive.with_kicking_leg(seq, kick_motion, drive)
     dropped, modes = [], {}
     for _ in range(_MAX_REFINISH):
-        finished, unreachable = _finish_once(seq, mesh, config, modes)
+        finished, unreachable = _finish_once(seq, mesh, config, modes, foot_contact)
         if not unreachable:
             break
         contacts = np.asarray(seq.contacts, np.float64).copy()
@@ -553,10 +571,43 @@ def finish(seq: HOISequence, mesh=None, *, config: FinishingConfig | None = None
             dropped.append(phase.to_dict())
         seq = dataclasses.replace(seq, contacts=contacts)
     finished.metadata["finishing"]["unreachable_phases_dropped"] = dropped
+    if any(p["mode"] == "kick" for p in finished.metadata["finishing"]["phases"]):
+        finished = _kicked_by_physics(finished, mesh, rigid=rigid_kick)
     return finished
 
 
-def _finish_once(seq: HOISequence, mesh, config: FinishingConfig, modes: dict[int, str]):
+def _kicked_by_physics(seq: HOISequence, mesh, *, rigid: bool) -> HOISequence:
+    """``seq`` with the object where MuJoCo takes it under the finished body (the dynamic check's
+    rollout, ``rigid`` contacts or its own): a kicked object slides, rolls or tips as its shape and
+    the foot make it, which no kinematic rule can say (a ball rolls on). Kept as planned when the
+    rollout is unstable."""
+    from genhoi_core.simulation import simulate_object
+
+    pos, rot = simulate_object(seq, mesh=mesh, rigid_contacts=rigid)
+    if not (np.isfinite(pos).all() and np.isfinite(rot).all()):
+        return seq
+    seq.metadata["finishing"]["object_path"] = "mujoco, rigid contacts" if rigid else "mujoco"
+    return dataclasses.replace(seq, object_pos=pos, object_rot=rot)
+
+
+def _kick_path(joints, global_rot, offsets, geometry: "MeshGeometry", net_yaw, drive):
+    """(positions (T, 3), yaw) of an object the motion's kicking foot drives, or None (the foot does not advance)."""
+    part = _FEET_PARTS[drive.foot]
+    capsule = _capsule_axes(joints, global_rot, offsets)[:, part][:, [0, -1]]  # (T, 2, 3) axis end points
+    forward = foot_drive.push_direction(capsule, drive)
+    if forward is None:
+        return None
+    heading, quarter = float(np.arctan2(forward[1], forward[0])), np.pi / 2
+    # A face square to the push, the one nearest ContactDM's own heading of the object.
+    yaw = heading + quarter * np.round((float(net_yaw[drive.start]) - heading) / quarter)
+    surface = np.concatenate([np.asarray(geometry.tmesh.vertices, np.float64), np.asarray(
+        geometry.tmesh.sample(foot_drive.SURFACE_SAMPLES, seed=0), np.float64)])
+    path = foot_drive.kicked_path(capsule, float(body.capsule_radii()[part]), surface,
+                                  _rz(yaw) @ geometry.rest.tilt, geometry.rest.origin_height, drive, forward)
+    return path, yaw
+
+
+def _finish_once(seq: HOISequence, mesh, config: FinishingConfig, modes: dict[int, str], foot_contact=None):
     T = seq.num_frames
     offsets = np.asarray(seq.rest_offsets, np.float64)
     limbs = M.Limbs.from_offsets(offsets)
@@ -594,7 +645,12 @@ def _finish_once(seq: HOISequence, mesh, config: FinishingConfig, modes: dict[in
     net_yaw = np.unwrap(_yaw_of(net_rot @ rest.tilt.T))  # ContactDM's heading of the object, rest tilt removed
     # A running median first: a one-frame spike in ContactDM's path is not a motion to follow.
     net_path, net_yaw = _running_median(net_pos), _running_median(net_yaw)
-    phases = sorted(phases + foot_phases(joints, net_path, net_rot, sdf, phases, config), key=lambda p: p.start)
+    drive = foot_drive.FootDrive.of(foot_contact, T)
+    kick = _kick_path(joints, global_rot, offsets, geometry, net_yaw, drive) if drive is not None else None
+    if kick is not None:  # the motion kicks: its foot drives the object, no hand touches it
+        phases = [ContactPhase(start=drive.start, stop=drive.stop, hands=(), mode="kick")]
+    else:
+        phases = sorted(phases + foot_phases(joints, net_path, net_rot, sdf, phases, config), key=lambda p: p.start)
     cursor = 0
     starts = []  # where each phase finds the object (m)
     for i, phase in enumerate(phases):
@@ -602,7 +658,9 @@ def _finish_once(seq: HOISequence, mesh, config: FinishingConfig, modes: dict[in
         if phase.hands:
             phase.mode = modes.get(s, "object")
         origin = hands_now[:, list(phase.hands or (0, 1))].mean(axis=1)  # (T, 3) the holding hands' frame origin
-        if i > 0:
+        if phase.mode == "kick":  # where the kicking foot meets it
+            start_pos, yaw0 = kick[0][s].copy(), kick[1]
+        elif i > 0:
             start_pos, yaw0 = obj_pos[cursor - 1].copy(), float(obj_yaw[cursor - 1])  # where the last phase left it
         elif phase.mode in ("object", "foot"):  # the object waits where ContactDM has it when the grasp begins
             start_pos, yaw0 = net_path[s].copy(), float(net_yaw[s])
@@ -621,7 +679,9 @@ def _finish_once(seq: HOISequence, mesh, config: FinishingConfig, modes: dict[in
         obj_pos[cursor:s] = start_pos
         obj_yaw[cursor:s] = yaw0
 
-        if phase.mode in ("object", "foot"):  # ContactDM's motion of the object, from where this phase finds it
+        if phase.mode == "kick":
+            follow, yaw_t = kick[0][s:e].copy(), np.full(e - s, kick[1])
+        elif phase.mode in ("object", "foot"):  # ContactDM's motion of the object, from where this phase finds it
             follow = start_pos + (net_path[s:e] - net_path[s])
             yaw_t = yaw0 + (net_yaw[s:e] - net_yaw[s])
             span = hands_now[s:e, 0, :2] - hands_now[s:e, 1, :2]
@@ -641,7 +701,7 @@ def _finish_once(seq: HOISequence, mesh, config: FinishingConfig, modes: dict[in
             follow = origin[s:e] + np.einsum("tij,j->ti", _rz(heading[s:e]), rel)
             yaw_t = yaw0 + (heading[s:e] - heading[s])
         rise = net_path[s:e, 2].max() - net_path[s, 2]
-        phase.lifts = bool(rise >= config.lift_min_rise) and phase.mode != "foot"  # a kicked object slides
+        phase.lifts = bool(rise >= config.lift_min_rise) and phase.mode not in ("foot", "kick")  # kicked: it slides
         if phase.lifts:
             z = follow[:, 2]
             if e < T:  # it is put down again: end on the floor, correction spread over the phase
@@ -660,8 +720,8 @@ def _finish_once(seq: HOISequence, mesh, config: FinishingConfig, modes: dict[in
     # start and stop of each carry become a short ramp instead of a velocity step, and hand jitter is gone.
     # Rest frames keep their exact pose: the object does not move before a grasp or after a release.
     held = np.zeros(T, bool)
-    for phase in phases:
-        held[phase.start:phase.stop] = True
+    for phase in phases:  # a kicked path is already smooth (the foot's), and smoothing would let the foot in
+        held[phase.start:phase.stop] = phase.mode != "kick"
     obj_pos = np.where(held[:, None], M.gaussian_smooth(obj_pos, config.path_smoothing_frames), obj_pos)
     obj_pos[:, 2] = np.maximum(obj_pos[:, 2], upright_z)
     obj_yaw = np.unwrap(obj_yaw)

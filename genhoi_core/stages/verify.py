@@ -67,11 +67,15 @@ def score(report) -> float:
             + _DISAGREEMENT_WEIGHT * (1.0 - report.contact_label_agreement))
 
 
+def rank(candidate: CandidateResult) -> tuple:
+    """Sort key, best first: plausible, then following the text, then the lowest score, then the lowest index."""
+    plausible = candidate.report is not None and candidate.report.plausible
+    return not plausible, not candidate.follows_text, candidate.score, candidate.index
+
+
 def choose(candidates: list[CandidateResult]) -> CandidateResult:
-    """Mark and return the best candidate: plausible first, then following the text, then the lowest
-    score, then the lowest index."""
-    best = min(candidates, key=lambda c: (not (c.report is not None and c.report.plausible), not c.follows_text,
-                                          c.score, c.index))
+    """Mark and return the best candidate (:func:`rank`)."""
+    best = min(candidates, key=rank)
     for candidate in candidates:
         candidate.chosen = candidate is best
     return best
