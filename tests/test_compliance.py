@@ -86,6 +86,20 @@ def test_text_type_comes_from_the_encoder(classifier, ground_truth):
     assert result.interaction == "push" and result.passed
 
 
+def test_the_second_reading_keeps_the_noun_from_deciding(classifier):
+    """A lamp is tall, so "lift the lamp" reads as an overhead lift as written; read a second time
+    with the noun as "object" and averaged, the action decides. Only the first noun phrase goes:
+    "on the table" is what a placement at height is about."""
+    assert C.first_noun_as_object("Lift the lamp with both hands and put it back down.") == \
+        "Lift the object with both hands and put it back down."
+    assert C.first_noun_as_object("put the trash can on the table") == "put the object on the table"
+    assert C.first_noun_as_object("hoist the crate up above your head") == "hoist the object up above your head"
+    assert C.first_noun_as_object("kick it") == "kick it"
+    text = "Lift the lamp with both hands and put it back down."
+    assert C.TextClassifier(classifier.encoder, second_reading=False).classify([text]) == ["lift_overhead"]
+    assert classifier.classify([text]) == ["lift_put_down"]
+
+
 def test_text_compliance_needs_a_type_or_a_classifier(ground_truth):
     with pytest.raises(GenHOIError, match="TextClassifier"):
         C.text_compliance(ground_truth["push"])

@@ -12,6 +12,7 @@ All lengths are metres, angles degrees; a sequence's frames are its own (any fps
 
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass
 from typing import Callable, Sequence
 
@@ -241,7 +242,7 @@ def foot_reaches_then_moves(min_move_m: float = MOVE_AFTER_M) -> Rule:
 class TextClassifier:
     """Nearest paraphrase set: the registered type whose prototype text embedding is closest (cosine)."""
 
-    def __init__(self, encoder, *, interactions: Sequence[str] | None = None):
+    def __init__(self, encoder, *, interactions: Sequence[str] | None = None, second_reading: bool = True):
         from genhoi_core.data.types import get_type, interaction_names
 
         names = tuple(interactions) if interactions is not None else interaction_names()
@@ -251,6 +252,7 @@ class TextClassifier:
             texts += proto
             owners += [name] * len(proto)
         self.encoder = encoder
+        self.second_reading = second_reading  # off: the text as written only (the ablation of classify's second reading)
         self.owners = np.array(owners)
         self.prototypes = self._normalised(texts)
 
@@ -265,19 +267,40 @@ class TextClassifier:
         """The type of each text. ``nouns``: the object's names, replaced by "object" first.
 
         MiniLM weighs nouns heavily ("Drag the trash can along..." is 0.61 from "Drag the box
-        along..."), so a known object noun is neutralised before the lookup; the action words decide.
+        along...", and "Lift the lamp with both hands and put it back down" is nearer an overhead
+        lift than a lift and put down), so a known object noun is neutralised before the lookup;
+        without one, the text is read twice, as written and with its first noun phrase as
+        "object" (:func:`first_noun_as_object`), and the two cosine similarities are averaged.
         """
         texts = [_neutral_noun(t, nouns) for t in texts]
-        sim = self._normalised(texts) @ self.prototypes.T
+        embedded = self._normalised(texts)
+        if self.second_reading:
+            embedded = 0.5 * (embedded + self._normalised([first_noun_as_object(t) for t in texts]))
+        sim = embedded @ self.prototypes.T
         return [str(self.owners[i]) for i in sim.argmax(axis=1)]
 
 
 def _neutral_noun(text: str, nouns: Sequence[str]) -> str:
-    import re
-
     for noun in sorted(set(nouns), key=len, reverse=True):
         text = re.sub(rf"\b{re.escape(noun)}\b", "object", text, flags=re.IGNORECASE)
     return text
+
+
+# Words that end the object's noun phrase ("the trash can| along beside you"): prepositions,
+# particles and adverbs of the prompts' grammar, not action words.
+_PHRASE_ENDS = (
+    "with and to up over along across back around in on off so onto away forward forwards behind beside at "
+    "into toward towards by from a an down out aside then briefly high closer single-handed there ahead "
+    "sideways while as using above below under beneath near next past through between against upright flat "
+    "again for just only").split()
+_FIRST_NOUN = re.compile(r"\b(the|a|an|this|that)\s+([a-z][a-z\- ]*?)(?=\s+(?:" + "|".join(_PHRASE_ENDS)
+                         + r")\b|[,.;:!?]|$)", re.IGNORECASE)
+
+
+def first_noun_as_object(text: str) -> str:
+    """``text`` with its first noun phrase after an article ("the", "a", "this"...) read as "object":
+    "Lift the lamp with both hands" -> "Lift the object with both hands"."""
+    return _FIRST_NOUN.sub(lambda m: f"{m.group(1)} object", text, count=1)
 
 
 @dataclass(frozen=True)
