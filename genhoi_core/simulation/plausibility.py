@@ -401,18 +401,19 @@ def _dynamic_pass(sim: sim_model.SimModel, seq, human, obj, th: PlausibilityThre
 def _rollout(sim: sim_model.SimModel, seq, human, obj, th: PlausibilityThresholds, settings: SimSettings,
              rigid_contacts: bool = False):
     """The free object under the replayed body: (positions (T, 3), rotations (T, 3, 3), grasp (T, 2),
-    substeps per frame, time step s, unstable). ``rigid_contacts``: every contact as stiff as the
-    time step allows (the model is this rollout's private copy)."""
+    substeps per frame, time step s, unstable). ``rigid_contacts``: the body's contacts as stiff as
+    the time step allows (the model is this rollout's private copy)."""
     positions, _, quats = human
     obj_pos, obj_rot, obj_quat = obj
     m, d = sim.model, sim.data
     num_frames, fps = seq.num_frames, seq.fps
     substeps = max(1, math.ceil((1.0 / fps) / settings.max_timestep_s - 1e-9))
     m.opt.timestep = 1.0 / fps / substeps
-    if rigid_contacts:
-        m.opt.enableflags |= mujoco.mjtEnableBit.mjENBL_OVERRIDE
-        m.opt.o_solref[:] = (_RIGID_TIMECONST_STEPS * m.opt.timestep, 1.0)
-        m.opt.o_solimp[:] = _RIGID_SOLIMP
+    if rigid_contacts:  # the body's contacts only: a stiff floor contact makes a resting object chatter
+        parts = sim.part_geom
+        m.geom_priority[parts] = 1  # its parameters, not a mix, for body-object contacts
+        m.geom_solref[parts] = (_RIGID_TIMECONST_STEPS * m.opt.timestep, 1.0)
+        m.geom_solimp[parts] = _RIGID_SOLIMP
 
     mujoco.mj_resetData(m, d)
     sim.set_human(positions[0], quats[0])
@@ -531,9 +532,10 @@ def simulate_object(seq, *, mesh=None, settings: SimSettings | None = None,
     at frame 0 (pose and velocity of ``seq``) and moved by gravity, the floor and the replayed body
     alone, as the dynamic check simulates it (grasp welds gated by the contact labels).
 
-    ``rigid_contacts`` makes every contact as stiff as the time step allows (time constant
-    2 steps, MuJoCo's stable minimum, instead of the default 0.02 s): a kinematic foot pushing a
-    heavy box otherwise sinks centimetres into it, which a real foot does not.
+    ``rigid_contacts`` makes the body's contacts with the object as stiff as the time step allows
+    (time constant 2 steps, MuJoCo's stable minimum, instead of the default 0.02 s): a kinematic
+    foot pushing a heavy box otherwise sinks centimetres into it, which a real foot does not. The
+    object's contact with the floor keeps the default: made as stiff, a resting object chatters on it.
 
     Raises:
         GenHOIError: no object mesh, or an unusable mesh / setting.
