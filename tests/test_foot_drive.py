@@ -45,6 +45,8 @@ def test_interval_outside_the_sequence_is_no_drive():
     assert foot_drive.FootDrive.of(None, 120) is None
     assert foot_drive.FootDrive.of([1, 130, 140], 120) is None
     assert foot_drive.FootDrive.of([0, 50, 140], 120) == foot_drive.FootDrive(0, 50, 120)
+    for malformed in ([2, 10, 20], [0, 20, 10], [0, "x", 20], [0, 10], "kick", [0, float("nan"), 20]):
+        assert foot_drive.FootDrive.of(malformed, 120) is None, malformed
 
 
 @pytest.fixture(scope="module")

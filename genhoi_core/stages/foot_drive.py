@@ -50,10 +50,12 @@ class FootDrive:
 
     @classmethod
     def of(cls, interval, num_frames: int) -> "FootDrive | None":
-        """From a ``[foot, c0, c1]`` interval; None when it is absent or outside the sequence."""
-        if interval is None:
+        """From a ``[foot, c0, c1]`` interval; None when it is absent, malformed or outside the sequence
+        (it can come from a given motion's metadata)."""
+        try:
+            foot, start, stop = (int(x) for x in interval)
+        except (TypeError, ValueError, OverflowError):
             return None
-        foot, start, stop = (int(x) for x in interval)
         stop = min(stop, num_frames)
         return cls(foot, start, stop) if foot in (0, 1) and 0 <= start < stop - 1 else None
 
