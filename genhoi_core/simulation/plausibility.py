@@ -525,6 +525,12 @@ def check_plausibility(seq, *, thresholds: PlausibilityThresholds | None = None,
                                          settings=settings)[0]
 
 
+def _model(seq, mesh, settings: SimSettings) -> sim_model.SimModel:
+    return sim_model.build_model(seq, mesh=mesh, density_kg_m3=settings.density_kg_m3,
+                                 max_hulls=int(settings.max_convex_hulls), decomposition=settings.decomposition,
+                                 timestep=settings.max_timestep_s, grasp_solref=tuple(settings.grasp_solref))
+
+
 def simulate_object(seq, *, mesh=None, settings: SimSettings | None = None,
                     thresholds: PlausibilityThresholds | None = None, rigid_contacts: bool = False
                     ) -> tuple[np.ndarray, np.ndarray]:
@@ -542,9 +548,7 @@ def simulate_object(seq, *, mesh=None, settings: SimSettings | None = None,
     """
     th = thresholds or PlausibilityThresholds()
     settings = settings or SimSettings()
-    sim = sim_model.build_model(seq, mesh=mesh, density_kg_m3=settings.density_kg_m3,
-                                max_hulls=int(settings.max_convex_hulls), decomposition=settings.decomposition,
-                                timestep=settings.max_timestep_s, grasp_solref=tuple(settings.grasp_solref))
+    sim = _model(seq, mesh, settings)
     sim_pos, sim_rot, *_ = _rollout(sim, seq, sim_model.human_pose_arrays(seq), _object_trajectory(seq), th,
                                     settings, rigid_contacts=rigid_contacts)
     return sim_pos, sim_rot
@@ -572,10 +576,7 @@ def check_plausibility_with_trace(seq, *, thresholds: PlausibilityThresholds | N
     th = thresholds or PlausibilityThresholds()
     settings = settings or SimSettings()
     start = time.perf_counter()
-    sim = sim_model.build_model(seq, mesh=mesh, density_kg_m3=settings.density_kg_m3,
-                                max_hulls=int(settings.max_convex_hulls), decomposition=settings.decomposition,
-                                timestep=settings.max_timestep_s,
-                                grasp_solref=tuple(settings.grasp_solref))
+    sim = _model(seq, mesh, settings)
     t_build = time.perf_counter()
     human = sim_model.human_pose_arrays(seq)
     obj = _object_trajectory(seq)

@@ -559,7 +559,7 @@ def finish(seq: HOISequence, mesh=None, *, config: FinishingConfig | None = None
         seq = foot_drive.with_kicking_leg(seq, kick_motion, drive)
     dropped, modes = [], {}
     for _ in range(_MAX_REFINISH):
-        finished, unreachable = _finish_once(seq, mesh, config, modes, foot_contact)
+        finished, unreachable = _finish_once(seq, mesh, config, modes, drive)
         if not unreachable:
             break
         contacts = np.asarray(seq.contacts, np.float64).copy()
@@ -607,7 +607,8 @@ def _kick_path(joints, global_rot, offsets, geometry: "MeshGeometry", net_yaw, d
     return path, yaw
 
 
-def _finish_once(seq: HOISequence, mesh, config: FinishingConfig, modes: dict[int, str], foot_contact=None):
+def _finish_once(seq: HOISequence, mesh, config: FinishingConfig, modes: dict[int, str],
+                 drive: foot_drive.FootDrive | None = None):
     T = seq.num_frames
     offsets = np.asarray(seq.rest_offsets, np.float64)
     limbs = M.Limbs.from_offsets(offsets)
@@ -645,7 +646,6 @@ def _finish_once(seq: HOISequence, mesh, config: FinishingConfig, modes: dict[in
     net_yaw = np.unwrap(_yaw_of(net_rot @ rest.tilt.T))  # ContactDM's heading of the object, rest tilt removed
     # A running median first: a one-frame spike in ContactDM's path is not a motion to follow.
     net_path, net_yaw = _running_median(net_pos), _running_median(net_yaw)
-    drive = foot_drive.FootDrive.of(foot_contact, T)
     kick = _kick_path(joints, global_rot, offsets, geometry, net_yaw, drive) if drive is not None else None
     if kick is not None:  # the motion kicks: its foot drives the object, no hand touches it
         phases = [ContactPhase(start=drive.start, stop=drive.stop, hands=(), mode="kick")]

@@ -12,10 +12,11 @@ and swings back. Two things are lost in stage 2 on such motions, and restored he
 * **The object's path.** ContactDM's object barely moves (stage 1 places the
   object where it stands, not where a foot will send it), so the finishing stage
   makes the foot's contact consistent, as it does for the hands: the object
-  stands where the kicking foot's capsule meets its near face at c0, is pushed
-  exactly as far as the capsule advances into it during the drive (a kinematic
-  pusher on a sliding object, which is what MuJoCo replays), and rests where the
-  foot leaves it (:func:`kicked_path`).
+  stands where the kicking foot's capsule meets its near face at c0
+  (:func:`kicked_path`, which also plans the push: as far as the capsule
+  advances into it, a kinematic pusher on a sliding object). MuJoCo then moves
+  it under the finished body, which replaces that plan (a ball rolls on;
+  ``finishing._kicked_by_physics``).
 
 Lengths in metres, frames of the sequence.
 """
