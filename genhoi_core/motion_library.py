@@ -29,6 +29,7 @@ from genhoi_core.sequence import HOISequence, check_fps
 LIBRARY_FORMAT_VERSION = 3  # 2 adds interactions and object_sizes, 3 foot_contacts; versions 1-2 still load
 _NO_FOOT_CONTACT = (-1, -1, -1)  # foot_contacts row of a motion in which no foot drives the object
 SIZE_WEIGHT = 0.5  # retrieval score = cosine similarity - SIZE_WEIGHT * |log size ratio| (summed over 3 axes)
+HEIGHT_STEP_M = 0.05  # m; object heights this close count as equal when candidates are taken by height
 MAX_LIBRARY_BYTES = 1024 * 2**20  # bytes, file and decompressed size of a library (the shipped one is 2.8 MB)
 
 
@@ -191,10 +192,23 @@ class MotionLibrary:
 
     def retrieve(self, text_emb: torch.Tensor, *, num_frames: int, interaction: str | None = None,
                  size: np.ndarray | None = None, count: int = 1) -> list[HOISequence]:
-        """The ``count`` best-ranked motions (:meth:`ranked`; repeated when fewer), each held at its
-        last frame if ``num_frames`` is longer."""
+        """``count`` motions (repeated when fewer), each held at its last frame if ``num_frames`` is longer:
+        the best-ranked ones (:meth:`ranked`), alternating, from the second on, with the best-ranked of
+        those made for an object of the nearest height (:meth:`height_ranked`)."""
         ranked = self.ranked(text_emb, interaction=interaction, size=size)
+        if size is not None and self.object_sizes is not None and count > 1:
+            by_height = self.height_ranked(ranked, float(np.asarray(size, np.float64)[2]))
+            mixed = [x for pair in zip(ranked, by_height) for x in pair]
+            ranked = list({i: (i, text, score) for i, text, score in mixed}.values())
         return [self._motion(*ranked[i % len(ranked)], num_frames=num_frames) for i in range(count)]
+
+    def height_ranked(self, ranked: list[tuple[int, str, float]], height_m: float) -> list[tuple[int, str, float]]:
+        """``ranked`` (as :meth:`ranked` returns it) reordered by how close each motion's object height
+        is to ``height_m``, in steps of ``HEIGHT_STEP_M`` (ties keep the ranking). The hands hold an
+        object at its own height (the top of a dragged chair's back, a box's sides), so a motion made
+        for a taller object holds its hand above a lower one where the arm cannot reach."""
+        gap = [round(abs(float(self.object_sizes[i, 2]) - height_m) / HEIGHT_STEP_M) for i, _, _ in ranked]
+        return [ranked[k] for k in sorted(range(len(ranked)), key=lambda k: gap[k])]
 
     def _motion(self, index: int, text: str, score: float, *, num_frames: int) -> HOISequence:
         frames = np.minimum(np.arange(num_frames), self.root_pos.shape[1] - 1)

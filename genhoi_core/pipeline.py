@@ -221,8 +221,9 @@ class GenHOIPipeline:
         source = "given" if motion is not None else motion_source or self.default_motion_source()
         if motion is None and source not in MOTION_SOURCES[1:]:
             raise OptionsError(f"motion_source must be one of {MOTION_SOURCES[1:]}, got {source!r}")
-        # The type the text asks for, read once: typed retrieval and the verifier's text rule both use it.
-        interaction = self.text_interaction(text) if verify_physics or source == "retrieval" else None
+        # The type the text asks for, read once: typed retrieval, finishing and the verifier's text rule use it.
+        interaction = self.text_interaction(text) if verify_physics or finishing or source == "retrieval" \
+            else None
         self._report(callback, "validating", 1, 1)
         timings["validate"] = time.perf_counter() - start
 
@@ -243,15 +244,17 @@ class GenHOIPipeline:
         preparing.join()
         self._report(callback, "finishing", 0, count)
         # A retrieved kick knows its kicking foot and frames: the finishing stage places the object at that foot.
+        on_floor = _stays_on_floor(interaction)
         finished = [stage3.finish(seq, mesh, foot_contact=motion.metadata.get("library_foot_contact"),
-                                  kick_motion=motion) if finishing else seq for seq, motion in zip(raw, motions)]
+                                  kick_motion=motion, stays_on_floor=on_floor) if finishing else seq
+                    for seq, motion in zip(raw, motions)]
         timings["finishing"] = time.perf_counter() - t0
         t0 = time.perf_counter()
         self._report(callback, "verifying", 0, count)
         if verify_physics:
             rule = _text_rule(interaction)
             results = _failed_kicks_refinished(verify.verify_candidates(finished, mesh=mesh, compliance=rule), raw,
-                                               motions, mesh, rule)
+                                               motions, mesh, rule, stays_on_floor=on_floor)
         else:
             results = [verify.CandidateResult(index=i, sequence=s, report=None, score=math.inf)
                        for i, s in enumerate(finished)]
@@ -417,7 +420,14 @@ def _text_rule(interaction: str):
     return lambda sequence: compliance.text_compliance(sequence, interaction=interaction)
 
 
-def _failed_kicks_refinished(results, raw, motions, mesh, rule):
+def _stays_on_floor(interaction: str | None) -> bool:
+    """Whether the text's interaction type keeps the object on the floor (finishing then never lifts it)."""
+    from genhoi_core.data.types import get_type
+
+    return interaction is not None and get_type(interaction).stays_on_floor
+
+
+def _failed_kicks_refinished(results, raw, motions, mesh, rule, *, stays_on_floor: bool = False):
     """``results`` where each kicked candidate that fails the check is finished again, first with the
     check's own soft contacts for the kicked object (rigid ones can send a rolling object elsewhere),
     then without the kick (the object stays where it stands, as for any motion): physics comes before
@@ -426,7 +436,8 @@ def _failed_kicks_refinished(results, raw, motions, mesh, rule):
     out = []
     for result, seq, motion in zip(results, raw, motions):
         foot_contact = motion.metadata.get("library_foot_contact")
-        retries = ({"foot_contact": foot_contact, "kick_motion": motion, "rigid_kick": False}, {})
+        retries = ({"foot_contact": foot_contact, "kick_motion": motion, "rigid_kick": False,
+                    "stays_on_floor": stays_on_floor}, {"stays_on_floor": stays_on_floor})
         for options in retries:
             phases = result.sequence.metadata.get("finishing", {}).get("phases", [])
             if result.report is None or result.report.plausible or not any(p["mode"] == "kick" for p in phases):

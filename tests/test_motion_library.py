@@ -59,6 +59,25 @@ def test_retrieval_keeps_the_asked_type_and_prefers_the_closer_size(library, mon
     assert sorted(i for i, _, _ in everything) == [0, 1, 2, 3, 4]
 
 
+def test_candidates_alternate_the_ranking_with_the_nearest_object_height(library):
+    """Of N candidates, the second, fourth, ... are the best-ranked motions made for an object of the
+    user's height: a hand that holds a 0.9 m chair's back is far above a 0.5 m crate."""
+    import dataclasses
+
+    query = _HashEncoder().encode(["push the box forward"])[0]
+    ranked = [i for i, _, _ in library.ranked(query, interaction="push")]
+    assert len(ranked) == 2
+    low = dataclasses.replace(library, object_sizes=library.object_sizes.copy())
+    low.object_sizes[ranked[1], 2] = 0.45  # metres: the second push was made for a low object
+    size = np.array([0.5, 0.4, 0.45])  # the user's object is as low
+    assert [i for i, _, _ in low.height_ranked(low.ranked(query, interaction="push"), 0.45)] == ranked[::-1]
+    first_two = low.retrieve(query, num_frames=10, interaction="push", size=size, count=2)
+    picked = [m.metadata["library_index"] for m in first_two]
+    assert sorted(picked) == sorted(ranked) and len(set(picked)) == 2  # each ranking gives one, no repeat
+    assert [m.metadata["library_index"] for m in low.retrieve(query, num_frames=10, interaction="push",
+                                                              size=size, count=1)] == [picked[0]]
+
+
 def test_typed_library_round_trips_and_version_1_files_still_load(library, tmp_path):
     path = tmp_path / "lib.npz"
     library.save(path)

@@ -6,6 +6,8 @@ keyframes, joints that are not the FK of the rotations), so every property
 below is false on the input and must be true on the output.
 """
 
+import dataclasses
+
 import numpy as np
 import pytest
 import torch
@@ -296,7 +298,6 @@ def test_finishing_geometry_is_computed_once_per_mesh(ground_truth):
 def test_a_trunk_folded_below_the_pelvis_is_pitched_back_and_the_rest_stays(ground_truth):
     """ContactDM's fold (head lower than the pelvis) is undone at spine1: legs, pelvis and the
     frames away from the fold are unchanged, and finish() returns no head below the pelvis."""
-    import dataclasses
 
     from genhoi_core.metrics.physical import head_below_pelvis_frames
     from genhoi_core.stages.finishing import _pose, unfolded
@@ -323,3 +324,26 @@ def test_a_trunk_folded_below_the_pelvis_is_pitched_back_and_the_rest_stays(grou
     finished = finish(dataclasses.replace(seq, local_rot6d=rotations.matrix_to_rot6d(folded).astype(np.float32),
                                           joints=before.astype(np.float32)))
     assert head_below_pelvis_frames(finished.joints) == 0
+
+
+def test_a_type_that_keeps_the_object_on_the_floor_is_never_lifted_by_contactdms_rise():
+    """ContactDM raises a pushed box 12 cm while the hands are on it: by its own path finishing lifts it
+    (a push read as a lift); told the text's type keeps it on the floor, it slides at rest height."""
+    from genhoi_core.data.types import get_type, INTERACTIONS
+    from genhoi_core.metrics.compliance import lowest_point, text_compliance
+
+    truth = generate_sequence(2, interaction="push", split="seen")
+    phase = finish(truth).metadata["finishing"]["phases"][0]
+    s, e = phase["start"], phase["stop"]
+    rise = np.zeros((truth.num_frames, 3))
+    rise[s:e, 2] = 0.12 * np.sin(np.linspace(0.0, np.pi, e - s))  # metres
+    rising = dataclasses.replace(truth, object_pos=truth.object_pos + rise)
+    lifted = finish(rising)
+    assert lifted.metadata["finishing"]["phases"][0]["lifts"]
+    assert lowest_point(lifted).max() > 0.04  # metres (halfway between the raised path and the hands)
+    kept = finish(rising, stays_on_floor=True)
+    assert not kept.metadata["finishing"]["phases"][0]["lifts"]
+    assert lowest_point(kept).max() < 0.005  # metres
+    assert text_compliance(kept, interaction="push").passed
+    floor_types = {name for name in INTERACTIONS if get_type(name).stays_on_floor}
+    assert floor_types == {"push", "pull", "rotate", "drag_one_hand", "kick"}

@@ -18,7 +18,7 @@ This stage turns the plan into one rigid-body story that every consumer gets:
    ContactDM's own object path and where the holding hands carry it (two estimates
    of one motion); held in two hands it turns as the line between them turns; it
    is lifted where ContactDM raises it by ``lift_min_rise``, else (and when
-   kicked) it slides on the floor. The grasp is fixed in the
+   kicked, or when the text's type keeps it on the floor) it slides on the floor. The grasp is fixed in the
    object frame for the phase: first the surface points nearest ContactDM's hands
    when the phase starts, with ContactDM's own wrist rotations (their mean in the
    object frame, tilted flat onto the surface), then the same points palm-square,
@@ -531,7 +531,8 @@ def _rz(angle: np.ndarray) -> np.ndarray:
 
 
 def finish(seq: HOISequence, mesh=None, *, config: FinishingConfig | None = None,
-           foot_contact=None, kick_motion: HOISequence | None = None, rigid_kick: bool = True) -> HOISequence:
+           foot_contact=None, kick_motion: HOISequence | None = None, rigid_kick: bool = True,
+           stays_on_floor: bool = False) -> HOISequence:
     """The finished, contact-consistent version of ``seq`` (see the module docstring).
 
     A held object first takes ContactDM's own path (its placement, lift and turn), with the grasp
@@ -549,6 +550,10 @@ def finish(seq: HOISequence, mesh=None, *, config: FinishingConfig | None = None
     the finished body, with rigid contacts (``rigid_kick``, a real foot does not sink into what it
     kicks) or with the check's own soft ones (its path is then the check's to the bit, at the cost of
     the foot sinking a few centimetres into a heavy object).
+
+    ``stays_on_floor``: the text asks for an interaction that keeps the object on the floor (its type's
+    ``stays_on_floor``: push, pull, drag, turn, kick); no phase then lifts it, where ContactDM's path
+    would rise it by ``config.lift_min_rise`` or more.
     """
     config = config or FinishingConfig()
     mesh = mesh if mesh is not None else seq.object_mesh
@@ -559,7 +564,7 @@ def finish(seq: HOISequence, mesh=None, *, config: FinishingConfig | None = None
         seq = foot_drive.with_kicking_leg(seq, kick_motion, drive)
     dropped, modes = [], {}
     for _ in range(_MAX_REFINISH):
-        finished, unreachable = _finish_once(seq, mesh, config, modes, drive)
+        finished, unreachable = _finish_once(seq, mesh, config, modes, drive, stays_on_floor)
         if not unreachable:
             break
         contacts = np.asarray(seq.contacts, np.float64).copy()
@@ -608,7 +613,7 @@ def _kick_path(joints, global_rot, offsets, geometry: "MeshGeometry", net_yaw, d
 
 
 def _finish_once(seq: HOISequence, mesh, config: FinishingConfig, modes: dict[int, str],
-                 drive: foot_drive.FootDrive | None = None):
+                 drive: foot_drive.FootDrive | None = None, stays_on_floor: bool = False):
     T = seq.num_frames
     offsets = np.asarray(seq.rest_offsets, np.float64)
     limbs = M.Limbs.from_offsets(offsets)
@@ -701,7 +706,8 @@ def _finish_once(seq: HOISequence, mesh, config: FinishingConfig, modes: dict[in
             follow = origin[s:e] + np.einsum("tij,j->ti", _rz(heading[s:e]), rel)
             yaw_t = yaw0 + (heading[s:e] - heading[s])
         rise = net_path[s:e, 2].max() - net_path[s, 2]
-        phase.lifts = bool(rise >= config.lift_min_rise) and phase.mode not in ("foot", "kick")  # kicked: it slides
+        phase.lifts = (bool(rise >= config.lift_min_rise) and not stays_on_floor
+                       and phase.mode not in ("foot", "kick"))  # kicked: it slides
         if phase.lifts:
             z = follow[:, 2]
             if e < T:  # it is put down again: end on the floor, correction spread over the phase

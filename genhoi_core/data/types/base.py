@@ -11,6 +11,8 @@ new type is one module under ``genhoi_core/data/types/`` plus one line in
 * ``supports(obj) -> bool``: whether a library object can take this type;
 * ``compliance(seq) -> ComplianceCheck``: the rule that says whether a sequence
   did what the text asked (:mod:`genhoi_core.metrics.compliance`);
+* ``stays_on_floor``: the text keeps the object on the floor (push, drag, turn, kick): the
+  pipeline's finishing stage then never lifts it, however ContactDM's path rises;
 * ``physics_checked``: the generator replays each sequence of the type in MuJoCo
   (:func:`genhoi_core.simulation.check_plausibility`) and tries the next attempt
   when the check fails;
@@ -42,6 +44,9 @@ class InteractionType:
     # The generator keeps a sequence of this type only if genhoi's MuJoCo check passes it: where the
     # object moves free of any grasp (a kick), whether it stops where the script says only physics can tell.
     physics_checked: bool = False
+    # The object never leaves the floor in this type: the finishing stage keeps it there (a hand
+    # dragging a crate at hip height is a drag, not a lift, whatever ContactDM's path does).
+    stays_on_floor: bool = False
 
     def prototype_texts(self) -> list[str]:
         """The type's paraphrase set: every text of every prototype, with GENERIC_NOUNS."""

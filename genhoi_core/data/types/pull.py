@@ -52,7 +52,7 @@ def texts(o, o2, params) -> list[str]:
 TYPE = InteractionType(
     name="pull", summary=__doc__.split(": ", 1)[1], script=script, texts=texts,
     supports=base_affordance("pull"), compliance=C.all_of(C.slid_on_floor(), C.moved_toward_body()),
-    prototypes=({"turn": 0.0}, {"turn": 0.4}),
+    prototypes=({"turn": 0.0}, {"turn": 0.4}), stays_on_floor=True,
     phrases=(
         "Pull the {o}.",
         "Drag the {o} toward you.",

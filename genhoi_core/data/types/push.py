@@ -45,7 +45,7 @@ def texts(o, o2, params) -> list[str]:
 TYPE = InteractionType(
     name="push", summary=__doc__.split(": ", 1)[1], script=script, texts=texts,
     supports=base_affordance("push"), compliance=C.all_of(C.slid_on_floor(), C.moved_away_from_body()),
-    prototypes=({"turn": 0.0}, {"turn": 0.4}),
+    prototypes=({"turn": 0.0}, {"turn": 0.4}), stays_on_floor=True,
     phrases=(
         "Push the {o}.",
         "Shove the {o} away from you.",

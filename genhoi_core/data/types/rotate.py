@@ -65,7 +65,7 @@ def texts(o, o2, params) -> list[str]:
 TYPE = InteractionType(
     name="rotate", summary=__doc__.split(": ", 1)[1], script=script, texts=texts,
     supports=base_affordance("rotate"), compliance=C.all_of(C.turned(), C.stays_on_floor()),
-    prototypes=({"angle": 1.0}, {"angle": -0.8}),
+    prototypes=({"angle": 1.0}, {"angle": -0.8}), stays_on_floor=True,
     phrases=(
         "Rotate the {o}.",
         "Spin the {o} around on the floor.",
