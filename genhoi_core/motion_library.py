@@ -191,12 +191,12 @@ class MotionLibrary:
         return [(i, self.texts[best_text[i]], float(score[i])) for i in order]
 
     def retrieve(self, text_emb: torch.Tensor, *, num_frames: int, interaction: str | None = None,
-                 size: np.ndarray | None = None, count: int = 1) -> list[HOISequence]:
+                 size: np.ndarray | None = None, count: int = 1, by_height: bool = True) -> list[HOISequence]:
         """``count`` motions (repeated when fewer), each held at its last frame if ``num_frames`` is longer:
-        the best-ranked ones (:meth:`ranked`), alternating, from the second on, with the best-ranked of
-        those made for an object of the nearest height (:meth:`height_ranked`)."""
+        the best-ranked ones (:meth:`ranked`), alternating, from the second on and when ``by_height``, with
+        the best-ranked of those made for an object of the nearest height (:meth:`height_ranked`)."""
         ranked = self.ranked(text_emb, interaction=interaction, size=size)
-        if size is not None and self.object_sizes is not None and count > 1:
+        if by_height and size is not None and self.object_sizes is not None and count > 1:
             by_height = self.height_ranked(ranked, float(np.asarray(size, np.float64)[2]))
             mixed = [x for pair in zip(ranked, by_height) for x in pair]
             ranked = list({i: (i, text, score) for i, text, score in mixed}.values())

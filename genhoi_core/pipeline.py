@@ -369,10 +369,11 @@ class GenHOIPipeline:
             if self.motion_library is None:
                 raise OptionsError("no motion library is installed; pass a motion or use the prior")
             # The candidates are the best-ranked motions of the type the text asks for, made for an object
-            # of about this size (one motion per candidate, so best-of-N chooses among different motions).
+            # of about this size, alternating with those of its height where hands move it (one motion per
+            # candidate, so best-of-N chooses among different motions).
             return self.motion_library.retrieve(
                 text_emb[0].cpu(), num_frames=num_frames, count=count,
-                interaction=interaction,
+                interaction=interaction, by_height=_moved_by_hands(interaction),
                 size=object_size(mesh) if mesh is not None else None)
         if self.prior is None:
             raise OptionsError("no motion prior is installed; pass a motion or use retrieval")
@@ -425,6 +426,13 @@ def _stays_on_floor(interaction: str | None) -> bool:
     from genhoi_core.data.types import get_type
 
     return interaction is not None and get_type(interaction).stays_on_floor
+
+
+def _moved_by_hands(interaction: str | None) -> bool:
+    """Whether a hand moves the object in the text's interaction type (not a foot, as in a kick)."""
+    from genhoi_core.data.types import get_type
+
+    return interaction is None or get_type(interaction).moved_by_hands
 
 
 def _failed_kicks_refinished(results, raw, motions, mesh, rule, *, stays_on_floor: bool = False):

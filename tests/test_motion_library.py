@@ -65,17 +65,21 @@ def test_candidates_alternate_the_ranking_with_the_nearest_object_height(library
     import dataclasses
 
     query = _HashEncoder().encode(["push the box forward"])[0]
-    ranked = [i for i, _, _ in library.ranked(query, interaction="push")]
-    assert len(ranked) == 2
+    size = np.array([0.5, 0.4, 0.45])  # metres: the user's object is low
     low = dataclasses.replace(library, object_sizes=library.object_sizes.copy())
-    low.object_sizes[ranked[1], 2] = 0.45  # metres: the second push was made for a low object
-    size = np.array([0.5, 0.4, 0.45])  # the user's object is as low
-    assert [i for i, _, _ in low.height_ranked(low.ranked(query, interaction="push"), 0.45)] == ranked[::-1]
-    first_two = low.retrieve(query, num_frames=10, interaction="push", size=size, count=2)
-    picked = [m.metadata["library_index"] for m in first_two]
-    assert sorted(picked) == sorted(ranked) and len(set(picked)) == 2  # each ranking gives one, no repeat
-    assert [m.metadata["library_index"] for m in low.retrieve(query, num_frames=10, interaction="push",
-                                                              size=size, count=1)] == [picked[0]]
+    last = low.ranked(query, size=size)[-1][0]
+    low.object_sizes[last] = [3.0, 3.0, 0.45]  # the motion ranked last: made for a wide object as low
+    ranked = [i for i, _, _ in low.ranked(query, size=size)]
+    assert len(ranked) == 5 and ranked[-1] == last  # still last: its other two sides are far off
+    assert low.height_ranked(low.ranked(query, size=size), 0.45)[0][0] == last
+
+    def picks(count, **options):
+        return [m.metadata["library_index"] for m in low.retrieve(query, num_frames=10, size=size, count=count,
+                                                                  **options)]
+
+    assert picks(1) == ranked[:1]
+    assert picks(3) == [ranked[0], last, ranked[1]]
+    assert picks(3, by_height=False) == ranked[:3]  # a kick's candidates: the ranking alone
 
 
 def test_typed_library_round_trips_and_version_1_files_still_load(library, tmp_path):

@@ -347,3 +347,4 @@ def test_a_type_that_keeps_the_object_on_the_floor_is_never_lifted_by_contactdms
     assert text_compliance(kept, interaction="push").passed
     floor_types = {name for name in INTERACTIONS if get_type(name).stays_on_floor}
     assert floor_types == {"push", "pull", "rotate", "drag_one_hand", "kick"}
+    assert {name for name in INTERACTIONS if not get_type(name).moved_by_hands} == {"kick"}

@@ -13,6 +13,7 @@ new type is one module under ``genhoi_core/data/types/`` plus one line in
   did what the text asked (:mod:`genhoi_core.metrics.compliance`);
 * ``stays_on_floor``: the text keeps the object on the floor (push, drag, turn, kick): the
   pipeline's finishing stage then never lifts it, however ContactDM's path rises;
+* ``moved_by_hands``: a hand moves the object (not a foot, as in a kick);
 * ``physics_checked``: the generator replays each sequence of the type in MuJoCo
   (:func:`genhoi_core.simulation.check_plausibility`) and tries the next attempt
   when the check fails;
@@ -47,6 +48,9 @@ class InteractionType:
     # The object never leaves the floor in this type: the finishing stage keeps it there (a hand
     # dragging a crate at hip height is a drag, not a lift, whatever ContactDM's path does).
     stays_on_floor: bool = False
+    # The hands move the object (False: a foot does, a kick): typed retrieval then also offers motions
+    # made for an object of the user's height, since a hand holds an object at the object's own height.
+    moved_by_hands: bool = True
 
     def prototype_texts(self) -> list[str]:
         """The type's paraphrase set: every text of every prototype, with GENERIC_NOUNS."""
