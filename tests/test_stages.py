@@ -348,3 +348,36 @@ def test_a_type_that_keeps_the_object_on_the_floor_is_never_lifted_by_contactdms
     floor_types = {name for name in INTERACTIONS if get_type(name).stays_on_floor}
     assert floor_types == {"push", "pull", "rotate", "drag_one_hand", "kick"}
     assert {name for name in INTERACTIONS if not get_type(name).moved_by_hands} == {"kick"}
+
+
+def test_a_held_object_waits_for_a_late_hand_before_it_moves(monkeypatch):
+    """The body steps in 20 cm late (it stands back until 10 frames into the pick-up) while the object
+    path and the contact labels keep their time, as when ContactDM lifts before its hands are there.
+    Without waiting the object rises ahead of the hand and the MuJoCo check, which takes hold only
+    within 5 cm, drops it; finishing keeps it at rest until the hand reaches its grasp."""
+    from genhoi_core.metrics.compliance import lowest_point, surface_distance
+    from genhoi_core.stages import finishing
+
+    truth = generate_sequence(1, interaction="pick_place", split="seen")
+    start = contact_phases(truth.contacts, FinishingConfig())[0].start
+    away = truth.root_pos[start, :2] - truth.object_pos[start, :2]
+    back = 0.2 * np.clip((start + 10 - np.arange(truth.num_frames)) / 8.0, 0.0, 1.0)  # metres
+    root = truth.root_pos.copy()
+    root[:, :2] += back[:, None] * away / np.linalg.norm(away)
+    late = HOISequence.from_local_rotations(
+        root_pos=root, local_rot=rotations.rot6d_to_matrix(truth.local_rot6d.astype(np.float64)),
+        object_pos=truth.object_pos, object_rot=truth.object_rot, contacts=truth.contacts,
+        rest_offsets=truth.rest_offsets, fps=truth.fps, text=truth.text, object_mesh=truth.object_mesh)
+    out = finish(late)
+    waits = out.metadata["finishing"]["object_waits_frames"]
+    assert list(waits) == [str(start)] and 3 <= waits[str(start)] <= 10
+    resting = out.object_pos[start:start + waits[str(start)] - 2] - out.object_pos[start - 1]
+    assert np.abs(resting).max() < 1e-3  # metres (the last 2 frames ease in: the path's 2-frame smoothing)
+    hands = np.asarray(out.contacts[:, :2] > 0.5)
+    far = (surface_distance(out, [skeleton.LEFT_HAND, skeleton.RIGHT_HAND]) > 0.05) & hands  # (T, 2)
+    assert not (far.any(axis=1) & (lowest_point(out) > 0.01)).any()  # off the floor only in the hands
+    assert check_plausibility(out).plausible
+    monkeypatch.setattr(finishing, "_MAX_WAIT_FRACTION", 0.0)  # the same without waiting
+    hurried = finish(late)
+    assert hurried.metadata["finishing"]["object_waits_frames"] == {}
+    assert not check_plausibility(hurried).plausible

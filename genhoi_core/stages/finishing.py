@@ -65,7 +65,9 @@ _STABILITY_MARGIN = 0.01  # m; the centre of mass must project this far inside t
 _CLEARANCE = 0.01  # m; a body part found inside the object is moved this far past its surface
 _CLEARANCE_ITERATIONS = 4  # body shifts + arm re-solves (each shift also moves the arms)
 _AXIS_SAMPLES = 7  # points along each capsule axis probed against the object's SDF
-_MAX_REFINISH = 4  # finishing passes: each moves unreachable phases to the hands' path, then drops them
+_MAX_REFINISH = 5  # finishing passes: each lets objects wait for late hands, moves unreachable phases to the
+# hands' path, then drops them
+_MAX_WAIT_FRACTION = 0.5  # of a phase: at most this much of it the object may wait for a late hand
 _MIN_HAND_SPAN = 0.1  # m; two holding hands at least this far apart define the object's turn
 _PATH_MEDIAN_FRAMES = 5  # frames; window of the running median over ContactDM's object path
 _MIN_ELBOW_SWIVEL = 0.02  # m; an elbow this far off the shoulder-wrist line keeps its own bend direction
@@ -562,13 +564,17 @@ def finish(seq: HOISequence, mesh=None, *, config: FinishingConfig | None = None
     drive = foot_drive.FootDrive.of(foot_contact, seq.num_frames)
     if drive is not None and kick_motion is not None:
         seq = foot_drive.with_kicking_leg(seq, kick_motion, drive)
-    dropped, modes = [], {}
+    dropped, modes, waits = [], {}, {}
     for _ in range(_MAX_REFINISH):
-        finished, unreachable = _finish_once(seq, mesh, config, modes, drive, stays_on_floor)
-        if not unreachable:
+        finished, unreachable, late = _finish_once(seq, mesh, config, modes, drive, stays_on_floor, waits)
+        if not unreachable and not late:
             break
+        waits.update(late)
         contacts = np.asarray(seq.contacts, np.float64).copy()
         for phase in unreachable:
+            if waits.get(phase.start):  # waiting made it unreachable (the body lifts before the object): no wait
+                waits[phase.start] = 0
+                continue
             if phase.mode == "object":
                 modes[phase.start] = "hands"
                 continue
@@ -576,6 +582,7 @@ def finish(seq: HOISequence, mesh=None, *, config: FinishingConfig | None = None
             dropped.append(phase.to_dict())
         seq = dataclasses.replace(seq, contacts=contacts)
     finished.metadata["finishing"]["unreachable_phases_dropped"] = dropped
+    finished.metadata["finishing"]["object_waits_frames"] = {str(start): n for start, n in waits.items() if n}
     if any(p["mode"] == "kick" for p in finished.metadata["finishing"]["phases"]):
         finished = _kicked_by_physics(finished, mesh, rigid=rigid_kick)
     return finished
@@ -613,7 +620,17 @@ def _kick_path(joints, global_rot, offsets, geometry: "MeshGeometry", net_yaw, d
 
 
 def _finish_once(seq: HOISequence, mesh, config: FinishingConfig, modes: dict[int, str],
-                 drive: foot_drive.FootDrive | None = None, stays_on_floor: bool = False):
+                 drive: foot_drive.FootDrive | None = None, stays_on_floor: bool = False,
+                 waits: dict[int, int] | None = None):
+    """One finishing pass: (sequence, phases the arms cannot reach, {phase start: frames} for phases
+    whose hands reach their grasp only that many frames in, later than ``waits`` lets the object wait).
+
+    ``modes``: phase start -> "object" / "hands" (how a held object moves, see :func:`finish`);
+    ``waits``: phase start -> frames the object rests where the phase finds it before it follows its
+    path (the path is then played in the frames left), so it never moves before the hand is on it;
+    0: the phase does not wait (waiting made it unreachable).
+    """
+    waits = waits or {}
     T = seq.num_frames
     offsets = np.asarray(seq.rest_offsets, np.float64)
     limbs = M.Limbs.from_offsets(offsets)
@@ -716,6 +733,8 @@ def _finish_once(seq: HOISequence, mesh, config: FinishingConfig, modes: dict[in
             follow[:, 2] = np.maximum(z, upright_z)
         else:
             follow[:, 2] = upright_z
+        if waits.get(s):
+            follow, yaw_t = _waiting(follow, waits[s]), _waiting(yaw_t[:, None], waits[s])[:, 0]
         obj_pos[s:e], obj_yaw[s:e] = follow, yaw_t
         cursor = e
     if phases:
@@ -803,8 +822,16 @@ def _finish_once(seq: HOISequence, mesh, config: FinishingConfig, modes: dict[in
         joints, global_rot = _pose(root, own_rot, offsets)
         local_rot, joints, _ = solve_arms(limbs, joints, global_rot, root, hand_target, hand_rot, weight)
     error = np.linalg.norm(joints[:, list(_HANDS)] - hand_target, axis=-1)
-    unreachable = [p for p in phases
-                   if (error[p.start:p.stop][:, list(p.hands)] > config.max_reach_error).any(axis=1).mean() > 0.2]
+    # The frames an object waits for its hand are the hand's approach, not a missed grasp.
+    unreachable = [p for p in phases if (error[p.start + waits.get(p.start, 0):p.stop][:, list(p.hands)]
+                                         > config.max_reach_error).any(axis=1).mean() > 0.2]
+    late = {}
+    for p in phases:  # the hands arrive after the phase begins (or after the object's wait): it waits longer
+        if p.hands and waits.get(p.start, -1) != 0 and p not in unreachable:
+            off = (error[p.start:p.stop][:, list(p.hands)] > config.max_reach_error).any(axis=1)
+            wait = int(np.argmin(off)) if not off.all() else 0
+            if waits.get(p.start, 0) < wait <= _MAX_WAIT_FRACTION * (p.stop - p.start):
+                late[p.start] = wait
     contacts = np.asarray(seq.contacts, np.float64).copy()
     contacts[:, :2] = labels
     metadata = dict(seq.metadata)
@@ -813,4 +840,12 @@ def _finish_once(seq: HOISequence, mesh, config: FinishingConfig, modes: dict[in
         root_pos=root, local_rot=local_rot, object_pos=obj_pos, object_rot=obj_rot, contacts=contacts,
         rest_offsets=offsets, fps=seq.fps, text=seq.text, object_mesh=seq.object_mesh,
         object_mesh_uri=seq.object_mesh_uri, object_mesh_sha256=seq.object_mesh_sha256,
-        metadata=metadata), unreachable
+        metadata=metadata), unreachable, late
+
+
+def _waiting(path: np.ndarray, wait: int) -> np.ndarray:
+    """(n, d) ``path`` resting at its first row for ``wait`` frames, then played in full in the rest."""
+    n = len(path)
+    u = np.linspace(0.0, n - 1.0, n - wait)
+    played = np.stack([np.interp(u, np.arange(n), path[:, k]) for k in range(path.shape[1])], axis=1)
+    return np.concatenate([np.repeat(path[:1], wait, axis=0), played])
