@@ -244,9 +244,11 @@ class GenHOIPipeline:
         preparing.join()
         self._report(callback, "finishing", 0, count)
         # A retrieved kick knows its kicking foot and frames: the finishing stage places the object at that foot.
-        on_floor = _stays_on_floor(interaction)
+        # What the text's type says of the object: whether it stays on the floor, and whether a foot may move it.
+        text_type = {"stays_on_floor": _stays_on_floor(interaction),
+                     "feet_may_move_it": interaction is None or not _moved_by_hands(interaction)}
         finished = [stage3.finish(seq, mesh, foot_contact=motion.metadata.get("library_foot_contact"),
-                                  kick_motion=motion, stays_on_floor=on_floor) if finishing else seq
+                                  kick_motion=motion, **text_type) if finishing else seq
                     for seq, motion in zip(raw, motions)]
         timings["finishing"] = time.perf_counter() - t0
         t0 = time.perf_counter()
@@ -254,7 +256,7 @@ class GenHOIPipeline:
         if verify_physics:
             rule = _text_rule(interaction)
             results = _failed_kicks_refinished(verify.verify_candidates(finished, mesh=mesh, compliance=rule), raw,
-                                               motions, mesh, rule, stays_on_floor=on_floor)
+                                               motions, mesh, rule, text_type)
         else:
             results = [verify.CandidateResult(index=i, sequence=s, report=None, score=math.inf)
                        for i, s in enumerate(finished)]
@@ -435,17 +437,18 @@ def _moved_by_hands(interaction: str | None) -> bool:
     return interaction is None or get_type(interaction).moved_by_hands
 
 
-def _failed_kicks_refinished(results, raw, motions, mesh, rule, *, stays_on_floor: bool = False):
+def _failed_kicks_refinished(results, raw, motions, mesh, rule, text_type: dict | None = None):
     """``results`` where each kicked candidate that fails the check is finished again, first with the
     check's own soft contacts for the kicked object (rigid ones can send a rolling object elsewhere),
     then without the kick (the object stays where it stands, as for any motion): physics comes before
     the text, and a foot can wedge an object against the floor (a cone) or pass over it (a disk)
-    where the retrieved kick met a box. The best version is kept (:func:`verify.rank`)."""
-    out = []
+    where the retrieved kick met a box. The best version is kept (:func:`verify.rank`). ``text_type``:
+    the finishing options that the text's interaction type sets."""
+    out, text_type = [], text_type or {}
     for result, seq, motion in zip(results, raw, motions):
         foot_contact = motion.metadata.get("library_foot_contact")
-        retries = ({"foot_contact": foot_contact, "kick_motion": motion, "rigid_kick": False,
-                    "stays_on_floor": stays_on_floor}, {"stays_on_floor": stays_on_floor})
+        retries = ({"foot_contact": foot_contact, "kick_motion": motion, "rigid_kick": False, **text_type},
+                   text_type)
         for options in retries:
             phases = result.sequence.metadata.get("finishing", {}).get("phases", [])
             if result.report is None or result.report.plausible or not any(p["mode"] == "kick" for p in phases):

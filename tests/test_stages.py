@@ -381,3 +381,13 @@ def test_a_held_object_waits_for_a_late_hand_before_it_moves(monkeypatch):
     hurried = finish(late)
     assert hurried.metadata["finishing"]["object_waits_frames"] == {}
     assert not check_plausibility(hurried).plausible
+
+
+def test_a_foot_moves_the_object_only_when_the_text_may_ask_for_it():
+    """ContactDM moving the object along a foot with no hand on it is a foot phase (a kick); when the
+    text's type has the hands move the object, finishing does not read it so, and the object rests."""
+    truth = generate_sequence(5, interaction="kick", split="seen")
+    assert [p["mode"] for p in finish(truth).metadata["finishing"]["phases"]] == ["foot"]
+    out = finish(truth, feet_may_move_it=False)
+    assert out.metadata["finishing"]["phases"] == []
+    assert np.abs(out.object_pos - out.object_pos[0]).max() < 1e-6  # metres

@@ -534,7 +534,7 @@ def _rz(angle: np.ndarray) -> np.ndarray:
 
 def finish(seq: HOISequence, mesh=None, *, config: FinishingConfig | None = None,
            foot_contact=None, kick_motion: HOISequence | None = None, rigid_kick: bool = True,
-           stays_on_floor: bool = False) -> HOISequence:
+           stays_on_floor: bool = False, feet_may_move_it: bool = True) -> HOISequence:
     """The finished, contact-consistent version of ``seq`` (see the module docstring).
 
     A held object first takes ContactDM's own path (its placement, lift and turn), with the grasp
@@ -555,7 +555,9 @@ def finish(seq: HOISequence, mesh=None, *, config: FinishingConfig | None = None
 
     ``stays_on_floor``: the text asks for an interaction that keeps the object on the floor (its type's
     ``stays_on_floor``: push, pull, drag, turn, kick); no phase then lifts it, where ContactDM's path
-    would rise it by ``config.lift_min_rise`` or more.
+    would rise it by ``config.lift_min_rise`` or more. ``feet_may_move_it``: False when the text asks for
+    an interaction in which the hands move the object (its type's ``moved_by_hands``): ContactDM moving
+    it near a foot with no hand on it is then not read as a foot pushing it, and the object rests.
     """
     config = config or FinishingConfig()
     mesh = mesh if mesh is not None else seq.object_mesh
@@ -566,7 +568,8 @@ def finish(seq: HOISequence, mesh=None, *, config: FinishingConfig | None = None
         seq = foot_drive.with_kicking_leg(seq, kick_motion, drive)
     dropped, modes, waits = [], {}, {}
     for _ in range(_MAX_REFINISH):
-        finished, unreachable, late = _finish_once(seq, mesh, config, modes, drive, stays_on_floor, waits)
+        finished, unreachable, late = _finish_once(seq, mesh, config, modes, drive, stays_on_floor, waits,
+                                                   feet_may_move_it)
         if not unreachable and not late:
             break
         waits.update(late)
@@ -621,7 +624,7 @@ def _kick_path(joints, global_rot, offsets, geometry: "MeshGeometry", net_yaw, d
 
 def _finish_once(seq: HOISequence, mesh, config: FinishingConfig, modes: dict[int, str],
                  drive: foot_drive.FootDrive | None = None, stays_on_floor: bool = False,
-                 waits: dict[int, int] | None = None):
+                 waits: dict[int, int] | None = None, feet_may_move_it: bool = True):
     """One finishing pass: (sequence, phases the arms cannot reach, {phase start: frames} for phases
     whose hands reach their grasp only that many frames in, later than ``waits`` lets the object wait).
 
@@ -672,7 +675,8 @@ def _finish_once(seq: HOISequence, mesh, config: FinishingConfig, modes: dict[in
     if kick is not None:  # the motion kicks: its foot drives the object, no hand touches it
         phases = [ContactPhase(start=drive.start, stop=drive.stop, hands=(), mode="kick")]
     else:
-        phases = sorted(phases + foot_phases(joints, net_path, net_rot, sdf, phases, config), key=lambda p: p.start)
+        feet = foot_phases(joints, net_path, net_rot, sdf, phases, config) if feet_may_move_it else []
+        phases = sorted(phases + feet, key=lambda p: p.start)
     cursor = 0
     starts = []  # where each phase finds the object (m)
     for i, phase in enumerate(phases):
