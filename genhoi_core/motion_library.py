@@ -197,8 +197,8 @@ class MotionLibrary:
         the best-ranked of those made for an object of the nearest height (:meth:`height_ranked`)."""
         ranked = self.ranked(text_emb, interaction=interaction, size=size)
         if by_height and size is not None and self.object_sizes is not None and count > 1:
-            by_height = self.height_ranked(ranked, float(np.asarray(size, np.float64)[2]))
-            mixed = [x for pair in zip(ranked, by_height) for x in pair]
+            nearest_height = self.height_ranked(ranked, float(np.asarray(size, np.float64)[2]))
+            mixed = [x for pair in zip(ranked, nearest_height) for x in pair]
             ranked = list({i: (i, text, score) for i, text, score in mixed}.values())
         return [self._motion(*ranked[i % len(ranked)], num_frames=num_frames) for i in range(count)]
 

@@ -244,11 +244,8 @@ class GenHOIPipeline:
         preparing.join()
         self._report(callback, "finishing", 0, count)
         # A retrieved kick knows its kicking foot and frames: the finishing stage places the object at that foot.
-        # What the text's type says of the object: whether it stays on the floor, and whether a foot may move it.
-        text_type = {"stays_on_floor": _stays_on_floor(interaction),
-                     "feet_may_move_it": interaction is None or not _moved_by_hands(interaction)}
         finished = [stage3.finish(seq, mesh, foot_contact=motion.metadata.get("library_foot_contact"),
-                                  kick_motion=motion, **text_type) if finishing else seq
+                                  kick_motion=motion, interaction=interaction) if finishing else seq
                     for seq, motion in zip(raw, motions)]
         timings["finishing"] = time.perf_counter() - t0
         t0 = time.perf_counter()
@@ -256,7 +253,7 @@ class GenHOIPipeline:
         if verify_physics:
             rule = _text_rule(interaction)
             results = _failed_kicks_refinished(verify.verify_candidates(finished, mesh=mesh, compliance=rule), raw,
-                                               motions, mesh, rule, text_type)
+                                               motions, mesh, rule, interaction)
         else:
             results = [verify.CandidateResult(index=i, sequence=s, report=None, score=math.inf)
                        for i, s in enumerate(finished)]
@@ -423,13 +420,6 @@ def _text_rule(interaction: str):
     return lambda sequence: compliance.text_compliance(sequence, interaction=interaction)
 
 
-def _stays_on_floor(interaction: str | None) -> bool:
-    """Whether the text's interaction type keeps the object on the floor (finishing then never lifts it)."""
-    from genhoi_core.data.types import get_type
-
-    return interaction is not None and get_type(interaction).stays_on_floor
-
-
 def _moved_by_hands(interaction: str | None) -> bool:
     """Whether a hand moves the object in the text's interaction type (not a foot, as in a kick)."""
     from genhoi_core.data.types import get_type
@@ -437,18 +427,18 @@ def _moved_by_hands(interaction: str | None) -> bool:
     return interaction is None or get_type(interaction).moved_by_hands
 
 
-def _failed_kicks_refinished(results, raw, motions, mesh, rule, text_type: dict | None = None):
+def _failed_kicks_refinished(results, raw, motions, mesh, rule, interaction: str | None = None):
     """``results`` where each kicked candidate that fails the check is finished again, first with the
     check's own soft contacts for the kicked object (rigid ones can send a rolling object elsewhere),
     then without the kick (the object stays where it stands, as for any motion): physics comes before
     the text, and a foot can wedge an object against the floor (a cone) or pass over it (a disk)
-    where the retrieved kick met a box. The best version is kept (:func:`verify.rank`). ``text_type``:
-    the finishing options that the text's interaction type sets."""
-    out, text_type = [], text_type or {}
+    where the retrieved kick met a box. The best version is kept (:func:`verify.rank`). ``interaction``:
+    the type the text asks for, as finishing takes it."""
+    out = []
     for result, seq, motion in zip(results, raw, motions):
         foot_contact = motion.metadata.get("library_foot_contact")
-        retries = ({"foot_contact": foot_contact, "kick_motion": motion, "rigid_kick": False, **text_type},
-                   text_type)
+        retries = ({"foot_contact": foot_contact, "kick_motion": motion, "rigid_kick": False,
+                    "interaction": interaction}, {"interaction": interaction})
         for options in retries:
             phases = result.sequence.metadata.get("finishing", {}).get("phases", [])
             if result.report is None or result.report.plausible or not any(p["mode"] == "kick" for p in phases):

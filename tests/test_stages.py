@@ -341,7 +341,7 @@ def test_a_type_that_keeps_the_object_on_the_floor_is_never_lifted_by_contactdms
     lifted = finish(rising)
     assert lifted.metadata["finishing"]["phases"][0]["lifts"]
     assert lowest_point(lifted).max() > 0.04  # metres (halfway between the raised path and the hands)
-    kept = finish(rising, stays_on_floor=True)
+    kept = finish(rising, interaction="push")
     assert not kept.metadata["finishing"]["phases"][0]["lifts"]
     assert lowest_point(kept).max() < 0.005  # metres
     assert text_compliance(kept, interaction="push").passed
@@ -387,7 +387,40 @@ def test_a_foot_moves_the_object_only_when_the_text_may_ask_for_it():
     """ContactDM moving the object along a foot with no hand on it is a foot phase (a kick); when the
     text's type has the hands move the object, finishing does not read it so, and the object rests."""
     truth = generate_sequence(5, interaction="kick", split="seen")
-    assert [p["mode"] for p in finish(truth).metadata["finishing"]["phases"]] == ["foot"]
-    out = finish(truth, feet_may_move_it=False)
+    for text_type in (None, "kick"):
+        assert [p["mode"] for p in finish(truth, interaction=text_type).metadata["finishing"]["phases"]] == ["foot"]
+    out = finish(truth, interaction="push")
     assert out.metadata["finishing"]["phases"] == []
     assert np.abs(out.object_pos - out.object_pos[0]).max() < 1e-6  # metres
+
+
+def test_a_free_hand_is_kept_above_the_floor(monkeypatch):
+    """Some shipped library motions squat so deep that the hand not on the object goes through the
+    floor (the MuJoCo check cannot see it: the body does not collide with the floor). Finishing
+    raises such a hand to the clearance and leaves the frames away from it as they were."""
+    from pathlib import Path
+
+    import trimesh
+
+    from genhoi_core.geometry.mesh import ObjectMesh
+    from genhoi_core.motion_library import MotionLibrary
+    from genhoi_core.stages import finishing
+
+    library = MotionLibrary.load(Path(finishing.__file__).parents[1] / "weights" / "motion_library.npz")
+    hands = [skeleton.LEFT_HAND, skeleton.RIGHT_HAND]
+    motion = next(m for m in (library._motion(i, "", 0.0, num_frames=120) for i in range(len(library)))
+                  if m.joints[:, hands, 2].min() < -0.05)  # metres below the floor
+    box = trimesh.creation.box((0.3, 0.3, 0.3))
+    far = dataclasses.replace(motion, object_pos=np.tile([8.0, 8.0, 0.15], (motion.num_frames, 1)),
+                              object_mesh=ObjectMesh.from_arrays(box.vertices, box.faces))
+    out = finish(far)
+    assert out.metadata["finishing"]["phases"] == []
+    clearance = finishing._HAND_FLOOR_CLEARANCE
+    assert out.joints[:, hands, 2].min() >= clearance - 1e-3
+    monkeypatch.setattr(finishing, "_HAND_FLOOR_CLEARANCE", -np.inf)  # the same without the clearance
+    through = finish(far)
+    assert through.joints[:, hands, 2].min() < -0.05
+    low = (through.joints[:, hands, 2] < clearance).any(axis=1)  # the raised frames, then 9 of ramp
+    clear = ~np.convolve(low, np.ones(19), mode="same").astype(bool)
+    assert low.any() and clear.sum() > 20
+    np.testing.assert_allclose(out.joints[clear], through.joints[clear], atol=1e-6)

@@ -73,6 +73,7 @@ _PATH_MEDIAN_FRAMES = 5  # frames; window of the running median over ContactDM's
 _MIN_ELBOW_SWIVEL = 0.02  # m; an elbow this far off the shoulder-wrist line keeps its own bend direction
 _ARM_DEPTH_OK = 0.01  # m; a grasp whose arm capsules go no deeper than this into the object is kept as it is
 _MIN_HEAD_ABOVE_PELVIS = 0.02  # m; the head joint is kept at least this far above the pelvis joint
+_HAND_FLOOR_CLEARANCE = 0.05  # m; a hand joint not on the object is kept at least this high (the hand capsule)
 _UNFOLD_WINDOW = 9  # frames; the trunk correction's smooth envelope
 _UNFOLD_ITERATIONS = 3
 _HEAD = skeleton.joint_index("head")
@@ -534,7 +535,7 @@ def _rz(angle: np.ndarray) -> np.ndarray:
 
 def finish(seq: HOISequence, mesh=None, *, config: FinishingConfig | None = None,
            foot_contact=None, kick_motion: HOISequence | None = None, rigid_kick: bool = True,
-           stays_on_floor: bool = False, feet_may_move_it: bool = True) -> HOISequence:
+           interaction: str | None = None) -> HOISequence:
     """The finished, contact-consistent version of ``seq`` (see the module docstring).
 
     A held object first takes ContactDM's own path (its placement, lift and turn), with the grasp
@@ -553,13 +554,18 @@ def finish(seq: HOISequence, mesh=None, *, config: FinishingConfig | None = None
     kicks) or with the check's own soft ones (its path is then the check's to the bit, at the cost of
     the foot sinking a few centimetres into a heavy object).
 
-    ``stays_on_floor``: the text asks for an interaction that keeps the object on the floor (its type's
-    ``stays_on_floor``: push, pull, drag, turn, kick); no phase then lifts it, where ContactDM's path
-    would rise it by ``config.lift_min_rise`` or more. ``feet_may_move_it``: False when the text asks for
-    an interaction in which the hands move the object (its type's ``moved_by_hands``): ContactDM moving
-    it near a foot with no hand on it is then not read as a foot pushing it, and the object rests.
+    ``interaction``: the type the text asks for (None: not known). A type that keeps the object on the
+    floor (``InteractionType.stays_on_floor``: push, pull, drag, turn, kick) has no phase lift it, where
+    ContactDM's path would raise it by ``config.lift_min_rise`` or more. In a type whose hands move the
+    object (``InteractionType.moved_by_hands``, all but a kick), ContactDM moving it near a foot with no
+    hand on it is not read as a foot pushing it, and the object rests.
     """
+    from genhoi_core.data.types import get_type
+
     config = config or FinishingConfig()
+    kind = get_type(interaction) if interaction is not None else None
+    stays_on_floor = kind is not None and kind.stays_on_floor
+    feet_may_move_it = kind is None or not kind.moved_by_hands
     mesh = mesh if mesh is not None else seq.object_mesh
     if mesh is None:
         raise FinishingError("finishing needs the object mesh (sequence.object_mesh is None)")
@@ -808,6 +814,16 @@ def _finish_once(seq: HOISequence, mesh, config: FinishingConfig, modes: dict[in
             hand_rot[idx, k] = rot[:, j]
             weight[idx, k] = np.maximum(weight[idx, k], w)
             labels[s:e, k] = 1.0
+
+    # A free hand stays above the floor: the library's deep squats put one through it, and the
+    # MuJoCo check does not see it (the body does not collide with the floor).
+    hands_posed = joints[:, list(_HANDS)]
+    rise = np.stack([_smooth_max(np.maximum(0.0, _HAND_FLOOR_CLEARANCE - hands_posed[:, k, 2]), 9)
+                     for k in range(2)], axis=1)  # (T, 2) metres
+    free = (weight == 0.0) & (rise > 0.0)
+    hand_target[free] = hands_posed[free] + rise[free][:, None] * np.array([0.0, 0.0, 1.0])
+    hand_rot[free] = global_rot[:, list(_WRISTS)][free]
+    weight[free] = 1.0
 
     # 4. Arms onto the grasps; the body steps back wherever it would be inside the object.
     obj_rot = np.einsum("tij,jk->tik", _rz(obj_yaw), rest.tilt)
