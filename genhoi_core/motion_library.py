@@ -227,7 +227,13 @@ class MotionLibrary:
             rest_offsets=self.rest_offsets[index], fps=self.fps, metadata=metadata)
 
 
-def object_size(mesh) -> np.ndarray:
-    """(3,) m: an object's larger and smaller horizontal extent and its height (canonical, z up)."""
-    extent = np.asarray(mesh.extent, np.float64)
+def object_size(mesh, tilt: np.ndarray | None = None) -> np.ndarray:
+    """(3,) m: an object's larger and smaller horizontal extent and its height, canonical (z up) or, with
+    ``tilt`` (3, 3, canonical -> resting on the floor), as it rests: a slab that lies flat is held at
+    its thickness, not at its canonical height."""
+    if tilt is None:
+        extent = np.asarray(mesh.extent, np.float64)
+    else:
+        vertices = np.asarray(mesh.vertices, np.float64) @ np.asarray(tilt, np.float64).T
+        extent = vertices.max(axis=0) - vertices.min(axis=0)
     return np.array([max(extent[0], extent[1]), min(extent[0], extent[1]), extent[2]])

@@ -364,16 +364,18 @@ class GenHOIPipeline:
                              mesh: ObjectMesh | None = None) -> list[HOISequence]:
         if source == "retrieval":
             from genhoi_core.motion_library import object_size
+            from genhoi_core.geometry.rest_pose import rest_geometry
 
             if self.motion_library is None:
                 raise OptionsError("no motion library is installed; pass a motion or use the prior")
             # The candidates are the best-ranked motions of the type the text asks for, made for an object
             # of about this size, alternating with those of its height where hands move it (one motion per
-            # candidate, so best-of-N chooses among different motions).
+            # candidate, so best-of-N chooses among different motions). Its size as it rests on the floor,
+            # where finishing puts it: the library's objects stand upright, so theirs is their canonical one.
             return self.motion_library.retrieve(
                 text_emb[0].cpu(), num_frames=num_frames, count=count,
                 interaction=interaction, by_height=_moved_by_hands(interaction),
-                size=object_size(mesh) if mesh is not None else None)
+                size=object_size(mesh, rest_geometry(mesh).tilt) if mesh is not None else None)
         if self.prior is None:
             raise OptionsError("no motion prior is installed; pass a motion or use retrieval")
         pieces, previous = [[] for _ in range(count)], None

@@ -41,8 +41,9 @@ def main() -> None:
     parser.add_argument("--text", help="the prompt")
     parser.add_argument("--seed", type=int, default=0, help="generation seed")
     parser.add_argument("--library", metavar="TYPE", help="list the shipped library's motions of this type")
+    parser.add_argument("--weights", default=None, help="a weights folder other than the shipped one")
     args = parser.parse_args()
-    pipeline = GenHOIPipeline.from_pretrained()
+    pipeline = GenHOIPipeline.from_pretrained(args.weights)
     library = pipeline.motion_library
     if args.library:
         for index in np.flatnonzero(library.interactions == args.library):

@@ -147,7 +147,8 @@ def test_bad_arguments():
 
 
 # Values recorded when the posture planner started to squat before folding (2026-12-19; before,
-# these pinned the move of the interaction scripts into one module per type): any change to a
+# these pinned the move of the interaction scripts into one module per type; the cross-dataset row
+# since 2026-12-20, when those objects were first turned into their stable rest pose): any change to a
 # single sequence of the generator shows here.
 _REGRESSION = [
     ("lift_put_down", 0, "seen", "ball_07", "Lift the ball with both hands and put it back down.",
@@ -156,8 +157,8 @@ _REGRESSION = [
      [1.884472, 0.736593, 0.478561], [1.473765, -0.794547, 0.819069]),
     ("push", 2, "seen", "chair_01", "Push the chair forward.",
      [-1.123327, -0.617597, 0.439038], [-0.53937, 0.80231, 0.730984]),
-    ("pull", 203, "cross_dataset", "pb_random_219", "Drag the object backwards.",
-     [0.931844, -1.497894, 0.175402], [1.087348, -1.608755, 0.254161]),
+    ("pull", 203, "cross_dataset", "pb_random_158", "Drag the object backwards.",
+     [-0.248296, 1.050292, 0.118261], [-0.682479, 1.142764, 0.252546]),
     ("pick_place", 4, "seen", "ball_11", "Pick up the ball with your left hand and place it in front of you.",
      [0.04141, 1.030492, 0.142024], [0.272901, 1.826746, 0.743635]),
     ("rotate", 105, "unseen", "stool_07", "Rotate the stool to the right on the floor.",
@@ -189,3 +190,4 @@ def test_every_kick_passes_the_mujoco_check_and_no_ball_is_kicked():
     assert "kick" not in O.get_object("ball_00").interactions
     with pytest.raises(GenerationError, match="does not support 'kick'"):
         generate_sequence(0, interaction="kick", obj="ball_00")
+

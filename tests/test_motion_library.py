@@ -42,6 +42,23 @@ def test_library_knows_each_motions_type_and_object_size(library, sequences):
     assert (library.object_sizes[:, 0] >= library.object_sizes[:, 1]).all()
 
 
+def test_an_object_is_sized_as_it_rests():
+    """A 0.58 x 0.2 x 0.58 m slab standing on a 2 cm edge topples; retrieval sizes it as it rests
+    (rest_pose: lying flat, 0.2 m high), where a hand must reach down to hold it."""
+    import trimesh
+
+    from genhoi_core.geometry.mesh import ObjectMesh
+    from genhoi_core.geometry.rest_pose import rest_geometry
+
+    slab = trimesh.creation.box(extents=(0.58, 0.2, 0.58))
+    foot = slab.vertices[:, 2] < 0  # the bottom edge narrows to 2 cm at one side: it cannot stand on it
+    slab.vertices[foot, 1] = np.where(slab.vertices[foot, 1] > 0, -0.08, -0.1)
+    mesh = ObjectMesh.from_arrays(slab.vertices, slab.faces, name="slab").canonicalised()[0]
+    np.testing.assert_allclose(object_size(mesh), [0.58, mesh.extent[1], 0.58], atol=1e-9)
+    resting = object_size(mesh, rest_geometry(mesh).tilt)
+    assert resting[2] < 0.25 and 0.58 <= resting[0] < 0.65  # on its slanted face
+
+
 def test_retrieval_keeps_the_asked_type_and_prefers_the_closer_size(library, monkeypatch):
     from genhoi_core import motion_library
 

@@ -2,6 +2,7 @@ import numpy as np
 import pytest
 
 from genhoi_core.data import objects as O
+from genhoi_core.data.types import get_type
 from genhoi_core.errors import GenHOIError
 
 
@@ -75,6 +76,22 @@ def test_cross_dataset_objects_are_rescaled(name):
     assert np.allclose(obj.mesh.centroid(), 0.0, atol=1e-6)
     pts, nrm = obj.candidates()
     assert len(pts) > 50 and np.allclose(np.linalg.norm(nrm, axis=1), 1.0)
+
+
+@pytest.mark.parametrize("name", ["pb_random_212", "pb_random_391", "pb_duck", "pb_random_300"])
+def test_cross_dataset_objects_are_loaded_as_they_rest(name):
+    """Standing as its file has it, random_urdfs 212 (a 0.58 m slab on a 0.2 m edge) and 391 topple in
+    MuJoCo before anyone touches them; loaded, each is in its stable pose, so what the generator
+    shows at rest stays at rest, and its interactions are chosen for its resting height."""
+    from genhoi_core.geometry.rest_pose import rest_geometry
+
+    obj = O.get_object(name)
+    tilt = rest_geometry(obj.mesh).tilt
+    np.testing.assert_allclose(tilt[2], [0.0, 0.0, 1.0], atol=1e-6)  # at most a turn about the vertical
+    if name == "pb_random_212":
+        np.testing.assert_allclose(sorted(obj.extent), [0.2, 0.58, 0.58], atol=0.01)
+        assert obj.extent[2] == pytest.approx(0.2, abs=0.01)  # lies flat: no one-hand drag (too low)
+        assert not get_type("drag_one_hand").supports(obj)
 
 
 def test_a_pybullet_file_without_a_usable_mesh_is_skipped_by_the_sampler(monkeypatch):

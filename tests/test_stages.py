@@ -286,7 +286,8 @@ def test_a_hand_tipped_into_the_surface_is_turned_flat_and_nothing_else():
 
 
 def test_finishing_geometry_is_computed_once_per_mesh(ground_truth):
-    from genhoi_core.stages.finishing import mesh_geometry, rest_geometry
+    from genhoi_core.geometry.rest_pose import rest_geometry
+    from genhoi_core.stages.finishing import mesh_geometry
 
     mesh = ground_truth.object_mesh
     first = mesh_geometry(mesh)
@@ -348,6 +349,46 @@ def test_a_type_that_keeps_the_object_on_the_floor_is_never_lifted_by_contactdms
     floor_types = {name for name in INTERACTIONS if get_type(name).stays_on_floor}
     assert floor_types == {"push", "pull", "rotate", "drag_one_hand", "kick"}
     assert {name for name in INTERACTIONS if not get_type(name).moved_by_hands} == {"kick"}
+
+
+def test_a_type_that_lifts_the_object_raises_it_to_the_asked_height():
+    """ContactDM's path of a lift-and-carry rises only 5 cm: by its own path finishing leaves it under the
+    15 cm lift rule; told the text's type lifts it, the phase lifts (at least LIFT_ASKED_M between
+    pick-up and put-down; here the hands' own path carries it higher), the hands stay on it, and MuJoCo
+    still passes it."""
+    from genhoi_core.data.types import get_type, INTERACTIONS
+    from genhoi_core.metrics.compliance import LIFT_ASKED_M, LIFT_MIN_M, lowest_point, surface_distance
+    from genhoi_core.simulation import check_plausibility
+
+    truth = generate_sequence(0, interaction="lift_put_down", split="seen")
+    phase = finish(truth).metadata["finishing"]["phases"][0]
+    s, e = phase["start"], phase["stop"]
+    low = truth.object_pos.copy()
+    low[s:e, 2] = low[s, 2] + 0.05 * np.sin(np.linspace(0.0, np.pi, e - s))  # metres: ContactDM's timid lift
+    timid = dataclasses.replace(truth, object_pos=low)
+    own = finish(timid)
+    assert lowest_point(own).max() - lowest_point(own)[0] < LIFT_MIN_M
+    asked = finish(timid, interaction="lift_put_down")
+    rise = lowest_point(asked) - lowest_point(asked)[0]
+    assert asked.metadata["finishing"]["phases"][0]["lifts"] and rise.max() > LIFT_ASKED_M - 0.01  # metres
+    assert rise[:s].max() < 1e-6 and rise[-1] < 0.005  # at rest before the pick-up, put down at the end
+    held = np.asarray(asked.contacts[:, :2] > 0.5).any(axis=1) & (rise > 0.01)
+    assert surface_distance(asked, [skeleton.LEFT_HAND, skeleton.RIGHT_HAND])[held].min(axis=1).max() < 0.05
+    assert check_plausibility(asked).plausible
+    lifting = {name for name in INTERACTIONS if get_type(name).lift_min_m > 0}
+    assert lifting == {"lift_carry", "lift_put_down", "pick_place", "carry_one_hand"}
+
+
+def test_the_asked_lift_ramps_in_after_the_pick_up_and_out_before_the_put_down():
+    from genhoi_core.stages.finishing import _LIFT_RAMP_FRAMES, _lift_envelope
+
+    env = _lift_envelope(60, put_down=True)
+    assert env[0] == 0.0 and env[-1] == 0.0 and _LIFT_RAMP_FRAMES == 15
+    np.testing.assert_allclose(env[15:45], 1.0)
+    assert (np.diff(env[:16]) > 0).all() and (np.diff(env[44:]) < 0).all()
+    held = _lift_envelope(60, put_down=False)  # still held at the end of the sequence
+    np.testing.assert_allclose(held[15:], 1.0)
+    np.testing.assert_allclose(_lift_envelope(9, put_down=True)[[0, 3, 8]], [0.0, 1.0, 0.0])  # short: n // 3
 
 
 def test_a_held_object_waits_for_a_late_hand_before_it_moves(monkeypatch):

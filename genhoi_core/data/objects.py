@@ -609,6 +609,15 @@ def cross_dataset_object(name: str) -> LibraryObject:
         pass
     raw = _to_object_mesh(tm.vertices, tm.faces, name, path)
     mesh, _ = raw.canonicalised()
+    # As it rests: a random_urdfs shape often cannot stand as its file has it (it would topple in MuJoCo
+    # before anyone touches it), so its canonical frame is its stable pose, as finishing would rest it.
+    from genhoi_core.geometry.rest_pose import rest_geometry
+
+    tilt = rest_geometry(mesh).tilt
+    if not np.allclose(tilt, np.eye(3)):
+        upright = np.asarray(mesh.vertices) @ tilt.T
+        upright *= target / float(np.ptp(upright, axis=0).max())  # the turned bounding box is another size
+        mesh, _ = _to_object_mesh(upright, mesh.faces, name, path).canonicalised()
     large = target > _CROSS_LARGE_EXTENT
     spec = GraspSpec("side", (0.3, 0.85), None if large else "top")
     inter = INTERACTIONS_LARGE if large else INTERACTIONS_SMALL

@@ -3,6 +3,7 @@
 * :mod:`.mesh`     -- :class:`ObjectMesh`, the one validated object-mesh type;
 * :mod:`.pointops` -- batched FPS / KNN / gather / ball query (torch);
 * :mod:`.bps`      -- Basis Point Set encoding of object geometry;
+* :mod:`.rest_pose` -- how an object rests on the floor (its stable pose);
 * :mod:`.sdf`      -- exact closest points, winding numbers, signed distances (torch).
 """
 

@@ -24,6 +24,7 @@ from genhoi_core.errors import GenHOIError
 __all__ = ["ComplianceCheck", "TextClassifier", "all_of", "text_compliance"]
 
 LIFT_MIN_M = 0.15  # m; "lift": the object's lowest point rises at least this
+LIFT_ASKED_M = LIFT_MIN_M + 0.03  # m; the lift finishing gives a held object where the text asks for one
 PUSH_MIN_M = 0.2  # m; "push"/"pull"/"drag": the object travels at least this on the floor
 CARRY_MIN_M = 0.3  # m; "carry": the lifted object travels at least this horizontally
 PLACE_MIN_M = 0.1  # m; "pick and place": the object ends at least this far from its start

@@ -48,6 +48,7 @@ from genhoi_core import body, rotations, skeleton
 from genhoi_core.data import motion as M
 from genhoi_core.errors import GenHOIError
 from genhoi_core.geometry.grid_sdf import GridSDF, grid_sdf_of
+from genhoi_core.geometry.rest_pose import RestGeometry, rest_geometry
 from genhoi_core.sequence import HOISequence
 from genhoi_core.stages import foot_drive
 
@@ -59,9 +60,7 @@ _WRISTS = (20, 21)
 _FEET_PARTS = (body.part_index("left_foot"), body.part_index("right_foot"))
 _ARM_PARTS = tuple(tuple(body.part_index(f"{side}_{p}") for p in ("upper_arm", "forearm", "hand"))
                    for side in ("left", "right"))
-_REST_LIFT = 0.001  # m; a resting object's lowest point sits this far above the floor (no initial contact impulse)
-_SUPPORT_BAND = 0.005  # m; hull vertices this close to the lowest point form the support polygon
-_STABILITY_MARGIN = 0.01  # m; the centre of mass must project this far inside the support polygon
+_MESH_CACHE_SIZE = 32  # meshes whose finishing geometry is kept in memory (keyed by sha256)
 _CLEARANCE = 0.01  # m; a body part found inside the object is moved this far past its surface
 _CLEARANCE_ITERATIONS = 4  # body shifts + arm re-solves (each shift also moves the arms)
 _AXIS_SAMPLES = 7  # points along each capsule axis probed against the object's SDF
@@ -70,6 +69,7 @@ _MAX_REFINISH = 5  # finishing passes: each lets objects wait for late hands, mo
 _MAX_WAIT_FRACTION = 0.5  # of a phase: at most this much of it the object may wait for a late hand
 _MIN_HAND_SPAN = 0.1  # m; two holding hands at least this far apart define the object's turn
 _PATH_MEDIAN_FRAMES = 5  # frames; window of the running median over ContactDM's object path
+_LIFT_RAMP_FRAMES = 15  # frames; a lift the text asks for rises (and comes down) over this many
 _MIN_ELBOW_SWIVEL = 0.02  # m; an elbow this far off the shoulder-wrist line keeps its own bend direction
 _ARM_DEPTH_OK = 0.01  # m; a grasp whose arm capsules go no deeper than this into the object is kept as it is
 _MIN_HEAD_ABOVE_PELVIS = 0.02  # m; the head joint is kept at least this far above the pelvis joint
@@ -99,6 +99,9 @@ class FinishingConfig:
     grasp_height_fractions: tuple[float, ...] = (0.7, 0.5, 0.85)
     path_smoothing_frames: float = 2.0  # Gaussian sigma (frames) of the object's path
     max_reach_error: float = 0.03  # m; a hand this far from its grasp target has not reached it
+    # m; a held object starts to move only once its hands are this close to their grasp targets: with the
+    # palm offset the hand joint is then within 4.8 cm of the surface, inside the MuJoCo check's 5 cm grip.
+    grip_error: float = 0.015
     foot_reach: float = 0.08  # m; a foot joint this close to the object's surface touches it (joints sit inside the foot)
     foot_push_speed: float = 0.004  # m per frame; ContactDM moving the object this fast while a foot touches it: a kick
     min_foot_frames: int = 4  # shorter foot-driven runs are noise
@@ -113,6 +116,9 @@ class FinishingConfig:
         if not self.grasp_height_fractions or not all(0.0 < f < 1.0 for f in self.grasp_height_fractions):
             raise FinishingError(f"grasp_height_fractions must be fractions in (0, 1), got "
                                  f"{self.grasp_height_fractions}")
+        if not 0.0 < self.grip_error <= self.max_reach_error:
+            raise FinishingError(f"grip_error must be in (0, max_reach_error = {self.max_reach_error}] m, "
+                                 f"got {self.grip_error!r}")
 
 
 @dataclass
@@ -182,52 +188,6 @@ def foot_phases(joints: np.ndarray, net_pos: np.ndarray, net_rot: np.ndarray, sd
     return [ContactPhase(start=a, stop=b, hands=(), mode="foot") for a, b in _runs(mask)]
 
 
-# ----------------------------------------------------------------------------- object rest pose
-
-@dataclass(frozen=True)
-class RestGeometry:
-    """How the object stands on the floor: a fixed tilt and the height of its origin."""
-
-    tilt: np.ndarray  # (3, 3) canonical -> upright-on-floor rotation (yaw added per use)
-    origin_height: float  # m; object origin z when standing on the floor
-    half_height: float  # m; half the object's height in that pose
-
-
-def _is_stable(vertices: np.ndarray) -> bool:
-    low = vertices[:, 2].min()
-    support = vertices[vertices[:, 2] <= low + _SUPPORT_BAND, :2]
-    if len(support) < 3:
-        return False
-    try:
-        from scipy.spatial import ConvexHull, QhullError
-
-        hull = ConvexHull(support)
-    except (ImportError, ValueError, QhullError):
-        return False
-    # Inside every edge's half-plane by the margin (equations: n . x + c <= 0 inside).
-    centre = np.zeros(2)  # canonical meshes have their centre of mass at the origin
-    return bool((hull.equations[:, :2] @ centre + hull.equations[:, 2] <= -_STABILITY_MARGIN).all())
-
-
-def rest_geometry(mesh) -> RestGeometry:
-    """The object's resting tilt: its own upright pose when stable, else the likeliest stable pose."""
-    import trimesh
-
-    hull = mesh.to_trimesh().convex_hull
-    vertices = np.asarray(hull.vertices, np.float64)
-    tilt = np.eye(3)
-    if not _is_stable(vertices):
-        try:
-            transforms, probabilities = trimesh.poses.compute_stable_poses(hull, n_samples=1)
-            if len(transforms):
-                tilt = np.asarray(transforms[int(np.argmax(probabilities))], np.float64)[:3, :3]
-        except (ValueError, IndexError, np.linalg.LinAlgError):
-            pass
-    z = vertices @ tilt[2]
-    return RestGeometry(tilt=tilt, origin_height=float(-z.min() + _REST_LIFT), half_height=float((z.max() - z.min()) / 2))
-
-
-_MESH_CACHE_SIZE = 32  # meshes whose finishing geometry is kept in memory (keyed by sha256)
 _mesh_cache: "OrderedDict[str, MeshGeometry]" = OrderedDict()
 _mesh_lock = threading.Lock()
 
@@ -558,14 +518,14 @@ def finish(seq: HOISequence, mesh=None, *, config: FinishingConfig | None = None
     floor (``InteractionType.stays_on_floor``: push, pull, drag, turn, kick) has no phase lift it, where
     ContactDM's path would raise it by ``config.lift_min_rise`` or more. In a type whose hands move the
     object (``InteractionType.moved_by_hands``, all but a kick), ContactDM moving it near a foot with no
-    hand on it is not read as a foot pushing it, and the object rests.
+    hand on it is not read as a foot pushing it, and the object rests. A type that lifts it
+    (``InteractionType.lift_min_m``: pick up, carry, lift) has each held phase raise it at least that
+    high, where ContactDM's path stays lower (ramped in and out over ``_LIFT_RAMP_FRAMES``).
     """
     from genhoi_core.data.types import get_type
 
     config = config or FinishingConfig()
     kind = get_type(interaction) if interaction is not None else None
-    stays_on_floor = kind is not None and kind.stays_on_floor
-    feet_may_move_it = kind is None or not kind.moved_by_hands
     mesh = mesh if mesh is not None else seq.object_mesh
     if mesh is None:
         raise FinishingError("finishing needs the object mesh (sequence.object_mesh is None)")
@@ -573,16 +533,22 @@ def finish(seq: HOISequence, mesh=None, *, config: FinishingConfig | None = None
     if drive is not None and kick_motion is not None:
         seq = foot_drive.with_kicking_leg(seq, kick_motion, drive)
     dropped, modes, waits = [], {}, {}
+    reached_wait, settled = {}, set()  # phase start -> the longest wait its grasp was reached with; waits kept
     for _ in range(_MAX_REFINISH):
-        finished, unreachable, late = _finish_once(seq, mesh, config, modes, drive, stays_on_floor, waits,
-                                                   feet_may_move_it)
+        finished, unreachable, late = _finish_once(seq, mesh, config, modes, drive, kind, waits)
+        late = {start: n for start, n in late.items() if start not in settled}
         if not unreachable and not late:
             break
+        missed = {phase.start for phase in unreachable}
+        for phase in finished.metadata["finishing"]["phases"]:
+            if phase["start"] not in missed:
+                reached_wait[phase["start"]] = waits.get(phase["start"], 0)
         waits.update(late)
         contacts = np.asarray(seq.contacts, np.float64).copy()
         for phase in unreachable:
-            if waits.get(phase.start):  # waiting made it unreachable (the body lifts before the object): no wait
-                waits[phase.start] = 0
+            if waits.get(phase.start):  # waiting this long made it unreachable (the body rises before the object):
+                waits[phase.start] = reached_wait.get(phase.start, 0)  # back to the longest wait that reached
+                settled.add(phase.start)
                 continue
             if phase.mode == "object":
                 modes[phase.start] = "hands"
@@ -629,17 +595,20 @@ def _kick_path(joints, global_rot, offsets, geometry: "MeshGeometry", net_yaw, d
 
 
 def _finish_once(seq: HOISequence, mesh, config: FinishingConfig, modes: dict[int, str],
-                 drive: foot_drive.FootDrive | None = None, stays_on_floor: bool = False,
-                 waits: dict[int, int] | None = None, feet_may_move_it: bool = True):
+                 drive: foot_drive.FootDrive | None = None, kind=None, waits: dict[int, int] | None = None):
     """One finishing pass: (sequence, phases the arms cannot reach, {phase start: frames} for phases
     whose hands reach their grasp only that many frames in, later than ``waits`` lets the object wait).
 
     ``modes``: phase start -> "object" / "hands" (how a held object moves, see :func:`finish`);
     ``waits``: phase start -> frames the object rests where the phase finds it before it follows its
     path (the path is then played in the frames left), so it never moves before the hand is on it;
-    0: the phase does not wait (waiting made it unreachable).
+    0: the phase does not wait (waiting made it unreachable). ``kind``: the text's InteractionType (None:
+    not known), whose rules :func:`finish` describes.
     """
     waits = waits or {}
+    stays_on_floor = kind is not None and kind.stays_on_floor
+    feet_may_move_it = kind is None or not kind.moved_by_hands
+    lift_asked = 0.0 if kind is None or stays_on_floor else kind.lift_min_m
     T = seq.num_frames
     offsets = np.asarray(seq.rest_offsets, np.float64)
     limbs = M.Limbs.from_offsets(offsets)
@@ -733,13 +702,16 @@ def _finish_once(seq: HOISequence, mesh, config: FinishingConfig, modes: dict[in
             follow = origin[s:e] + np.einsum("tij,j->ti", _rz(heading[s:e]), rel)
             yaw_t = yaw0 + (heading[s:e] - heading[s])
         rise = net_path[s:e, 2].max() - net_path[s, 2]
-        phase.lifts = (bool(rise >= config.lift_min_rise) and not stays_on_floor
+        raise_to = lift_asked if phase.hands and phase.mode not in ("foot", "kick") else 0.0
+        phase.lifts = (bool(rise >= config.lift_min_rise or raise_to > 0.0) and not stays_on_floor
                        and phase.mode not in ("foot", "kick"))  # kicked: it slides
         if phase.lifts:
             z = follow[:, 2]
             if e < T:  # it is put down again: end on the floor, correction spread over the phase
                 u = M.smoothstep(np.linspace(0.0, 1.0, e - s))
                 z = z + (upright_z - z[-1]) * u
+            if raise_to > 0.0:  # the text asks for a lift: at least that high, between the pick-up and put-down
+                z = np.maximum(z, upright_z + raise_to * _lift_envelope(e - s, put_down=e < T))
             follow[:, 2] = np.maximum(z, upright_z)
         else:
             follow[:, 2] = upright_z
@@ -848,7 +820,7 @@ def _finish_once(seq: HOISequence, mesh, config: FinishingConfig, modes: dict[in
     late = {}
     for p in phases:  # the hands arrive after the phase begins (or after the object's wait): it waits longer
         if p.hands and waits.get(p.start, -1) != 0 and p not in unreachable:
-            off = (error[p.start:p.stop][:, list(p.hands)] > config.max_reach_error).any(axis=1)
+            off = (error[p.start:p.stop][:, list(p.hands)] > config.grip_error).any(axis=1)
             wait = int(np.argmin(off)) if not off.all() else 0
             if waits.get(p.start, 0) < wait <= _MAX_WAIT_FRACTION * (p.stop - p.start):
                 late[p.start] = wait
@@ -861,6 +833,17 @@ def _finish_once(seq: HOISequence, mesh, config: FinishingConfig, modes: dict[in
         rest_offsets=offsets, fps=seq.fps, text=seq.text, object_mesh=seq.object_mesh,
         object_mesh_uri=seq.object_mesh_uri, object_mesh_sha256=seq.object_mesh_sha256,
         metadata=metadata), unreachable, late
+
+
+def _lift_envelope(n: int, *, put_down: bool) -> np.ndarray:
+    """(n,) in [0, 1]: 0 at the pick-up, 1 after ``_LIFT_RAMP_FRAMES`` (fewer in a short phase), and back
+    to 0 at the end when the object is put down."""
+    ramp = max(1, min(_LIFT_RAMP_FRAMES, n // 3))
+    t = np.arange(n, dtype=np.float64)
+    up = M.smoothstep(np.clip(t / ramp, 0.0, 1.0))
+    if put_down:
+        up = np.minimum(up, M.smoothstep(np.clip((n - 1 - t) / ramp, 0.0, 1.0)))
+    return up
 
 
 def _waiting(path: np.ndarray, wait: int) -> np.ndarray:

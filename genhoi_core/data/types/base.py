@@ -14,6 +14,8 @@ new type is one module under ``genhoi_core/data/types/`` plus one line in
 * ``stays_on_floor``: the text keeps the object on the floor (push, drag, turn, kick): the
   pipeline's finishing stage then never lifts it, however ContactDM's path rises;
 * ``moved_by_hands``: a hand moves the object (not a foot, as in a kick);
+* ``lift_min_m``: how high the text lifts the object (pick up, carry, lift): the finishing stage
+  raises a held object at least this far;
 * ``physics_checked``: the generator replays each sequence of the type in MuJoCo
   (:func:`genhoi_core.simulation.check_plausibility`) and tries the next attempt
   when the check fails;
@@ -51,6 +53,9 @@ class InteractionType:
     # The hands move the object (False: a foot does, a kick): typed retrieval then also offers motions
     # made for an object of the user's height, since a hand holds an object at the object's own height.
     moved_by_hands: bool = True
+    # m; the text lifts the object at least this high (its lowest point above the floor): a held phase of
+    # the finishing stage raises it that far where ContactDM's path stays lower. 0: no lift asked.
+    lift_min_m: float = 0.0
 
     def prototype_texts(self) -> list[str]:
         """The type's paraphrase set: every text of every prototype, with GENERIC_NOUNS."""

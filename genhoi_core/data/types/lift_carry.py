@@ -76,6 +76,7 @@ def texts(o, o2, params) -> list[str]:
 TYPE = InteractionType(
     name="lift_carry", summary=__doc__.split(": ", 1)[1], script=script, texts=texts,
     supports=liftable("lift_carry"), compliance=C.all_of(C.lifted(), C.carried()),
+    lift_min_m=C.LIFT_ASKED_M,
     prototypes=({"turn": 0.0}, {"turn": 0.0, "put_down": True}, {"turn": 1.0, "put_down": True},
                 {"turn": -1.0}),
     phrases=(

@@ -57,6 +57,7 @@ def texts(o, o2, params) -> list[str]:
 TYPE = InteractionType(
     name="lift_put_down", summary=__doc__.split(": ", 1)[1], script=script, texts=texts,
     supports=liftable("lift_put_down"), compliance=C.all_of(C.lifted(), C.ends_on_floor()),
+    lift_min_m=C.LIFT_ASKED_M,
     prototypes=({}, {"walk_in": True}),
     phrases=(
         "Lift the {o} and put it down.",
