@@ -191,3 +191,21 @@ def test_every_kick_passes_the_mujoco_check_and_no_ball_is_kicked():
     with pytest.raises(GenerationError, match="does not support 'kick'"):
         generate_sequence(0, interaction="kick", obj="ball_00")
 
+
+def test_an_object_carried_in_one_hand_hangs_from_the_arm_and_the_body_walks_upright():
+    """Before 2026-12-20 the carried object's lowest point was lifted only 17-30 cm, so the hand held a
+    ball 45 cm off the floor and the body walked in a squat: pelvis 0.29-0.55 m while walking (median
+    0.38 m over seeds 0-9; standing straight it is 0.95 m). Now the hand hangs at its standing height."""
+    from genhoi_core.data import motion as M
+    from genhoi_core.data.types.carry_one_hand import hanging_hand_z
+
+    for seed in range(4):
+        seq = generate_sequence(seed, interaction="carry_one_hand", split="seen")
+        side = 0 if seq.metadata["params"]["hand"] == "left" else 1
+        limbs = M.Limbs.from_offsets(seq.rest_offsets)
+        speed = np.linalg.norm(np.diff(seq.joints[:, 0, :2], axis=0), axis=1) * seq.fps
+        walking = np.flatnonzero(speed > 0.3) + 1
+        assert len(walking) >= 20
+        assert np.median(seq.joints[walking, 0, 2]) > 0.65  # metres, pelvis
+        hand_z = seq.joints[walking, 22 + side, 2]
+        assert np.abs(np.median(hand_z) - hanging_hand_z(limbs, side)) < 0.15  # metres

@@ -4,13 +4,18 @@ from __future__ import annotations
 
 import numpy as np
 
+from genhoi_core import skeleton
+from genhoi_core.data import motion as M
 from genhoi_core.data.interactions import (_frames, _to_body, arc_path, floor_pose, PlanError, REACH_FRAMES, Script,
                                            ScriptBuilder)
 from genhoi_core.data.types.base import InteractionType, turn_word
 from genhoi_core.metrics import compliance as C
 
 _HIP_CLEARANCE = 0.24  # m; body midline to the inner face of the object carried at the side (clear of the thigh)
-_CARRY_LIFT = (C.LIFT_MIN_M + 0.02, 0.3)  # m; the carried object's lowest point above the floor
+_CARRY_LIFT = (C.LIFT_MIN_M + 0.02, 0.3)  # m; lift of an object too tall to hang from the hand (lowest point)
+_HANG_BEND = (0.04, 0.10)  # m; the carrying hand hangs this much above its straight-arm height (elbow eased)
+_SHOULDERS = (16, 17)  # joint indices, left and right
+_HANDS = (skeleton.LEFT_HAND, skeleton.RIGHT_HAND)
 _SIDE_FORWARD = (0.0, 0.08)  # m; body-frame x of the carried object's centre
 _MIN_WALK_FRAMES = 36  # frames of walking with the object
 _SPEED = (0.6, 0.95)  # m/s
@@ -31,7 +36,12 @@ def script(obj, limbs, rng, T) -> Script:
     local = _to_body(b.obj.vertices @ rot.T + pos, b.root_xy[c0], b.yaw[c0])
     centre_b = _to_body(pos[None], b.root_xy[c0], b.yaw[c0])[0]
     half_w = float(np.abs(local[:, 1] - centre_b[1]).max())
-    lift = float(rng.uniform(*_CARRY_LIFT))
+    # Carried at the side the arm hangs: the hand at its standing height, the body upright as it walks.
+    # An object too tall for that (a lamp held by its stem) is lifted just clear of the floor instead.
+    hand_z = float((pos + rot @ g.hand_local)[2])
+    lift = hanging_hand_z(limbs, side) + float(rng.uniform(*_HANG_BEND)) - hand_z
+    if lift < _CARRY_LIFT[0]:
+        lift = float(rng.uniform(*_CARRY_LIFT))
     fwd = np.array([np.cos(b.yaw[c0]), np.sin(b.yaw[c0]), 0.0])
     left = np.array([-np.sin(b.yaw[c0]), np.cos(b.yaw[c0]), 0.0])
     base = np.array([*b.root_xy[c0], pos[2] + lift])
@@ -65,6 +75,14 @@ def script(obj, limbs, rng, T) -> Script:
     b.params.update(hand=("left", "right")[side], turn=turn, put_down=put_down, distance=length,
                     style=obj.grasp.one_hand)
     return b.script("carry_one_hand", grasps, contact, reach)
+
+
+def hanging_hand_z(limbs, side: int) -> float:
+    """m: the hand joint's height standing straight with arm ``side`` (0 left) hanging straight down."""
+    rest = M.sk.rest_joints(limbs.offsets)
+    shoulder_z = limbs.standing_height + rest[_SHOULDERS[side], 2] - rest[0, 2]
+    hand = float(np.linalg.norm(limbs.offsets[_HANDS[side]]))
+    return shoulder_z - float(limbs.upper_arm[side]) - float(limbs.forearm[side]) - hand
 
 
 def texts(o, o2, params) -> list[str]:
