@@ -102,3 +102,14 @@ def test_a_pybullet_file_without_a_usable_mesh_is_skipped_by_the_sampler(monkeyp
     names = iter(["pb_random_168", "pb_random_001"])
     monkeypatch.setattr(O, "sample_object_name", lambda split, rng: next(names))
     assert O.sample_object("cross_dataset", 0).name == "pb_random_001"
+
+
+def test_a_type_few_objects_take_searches_the_whole_split(monkeypatch):
+    """Turned into their rest poses, few cross-dataset objects stand 0.5 m tall for a one-hand drag;
+    when the random draws find none, the split is searched in an rng-drawn order (deterministic)."""
+    monkeypatch.setattr(O, "_RANDOM_DRAWS", 0)
+    first = O.sample_object("seen", 7, interaction="drag_one_hand")
+    assert "drag_one_hand" in first.interactions
+    assert O.sample_object("seen", 7, interaction="drag_one_hand").name == first.name
+    with pytest.raises(GenHOIError, match="supports interaction"):
+        O.sample_object("seen", 7, interaction="no_such_type")

@@ -683,6 +683,9 @@ def get_object(name: str) -> LibraryObject:
     return procedural_object(m.group(1), int(m.group(2)))
 
 
+_RANDOM_DRAWS = 200  # names drawn at random for a type before the whole split is searched
+
+
 def sample_object_name(split: str, rng) -> str:
     """One object name drawn from a split (procedural: category uniformly, then an instance;
     cross-dataset: a named pybullet object half of the time, else random_urdfs 000-499)."""
@@ -703,11 +706,21 @@ def sample_object(split: str, rng, *, interaction: str | None = None) -> Library
         rng = np.random.default_rng(int(rng))
     if split not in SPLITS:
         raise GenHOIError(f"unknown split {split!r}; valid splits are {', '.join(SPLITS)}")
-    for _ in range(200):
+    for _ in range(_RANDOM_DRAWS):
         try:
             obj = get_object(sample_object_name(split, rng))
         except UnusableObjectError:  # a pybullet_data file without a usable mesh: draw again
             continue
         if interaction is None or interaction in obj.interactions:
+            return obj
+    # Few objects take this type (a one-hand drag needs a large cross-dataset object that rests 0.5 m
+    # tall): look through the whole split, in an order drawn from the same rng.
+    names = split_object_names(split)
+    for index in rng.permutation(len(names)):
+        try:
+            obj = get_object(names[int(index)])
+        except UnusableObjectError:
+            continue
+        if interaction in obj.interactions:
             return obj
     raise GenHOIError(f"no object in split {split!r} supports interaction {interaction!r}")
