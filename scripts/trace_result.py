@@ -19,7 +19,8 @@ import numpy as np
 
 from genhoi_core import skeleton
 from genhoi_core.data.store import HOIStore
-from genhoi_core.motion_library import MotionLibrary
+from genhoi_core.geometry.rest_pose import rest_geometry
+from genhoi_core.motion_library import MotionLibrary, object_size
 from genhoi_core.pipeline import GenHOIPipeline
 from genhoi_core.simulation import model as sim_model
 
@@ -53,7 +54,8 @@ def main() -> None:
         parser.error("--data, --object and --text are required (or --library TYPE)")
     mesh = HOIStore(args.data).mesh(args.object)
     physics = sim_model.object_physics(mesh)
-    print(f"{args.object}: extent {np.round(mesh.canonicalised()[0].extent, 2)} m, mass {physics.mass_kg:.1f} kg; "
+    print(f"{args.object}: extent {np.round(mesh.canonicalised()[0].extent, 2)} m, as it rests (larger, smaller, "
+          f"height) {np.round(object_size(mesh, rest_geometry(mesh).tilt), 2)} m, mass {physics.mass_kg:.1f} kg; "
           f"read as {pipeline.text_interaction(args.text)}")
     result = pipeline.generate(args.text, mesh, seed=args.seed)
     for candidate in result.candidates:
