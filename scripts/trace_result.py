@@ -2,6 +2,7 @@
 
 .venv/bin/python scripts/trace_result.py --data DIR/test_cross_dataset --object pb_duck --seed 21 \
     --text "Pick up the rubber duck with your left hand and place it to your right."
+.venv/bin/python scripts/trace_result.py --mesh DIR/heldout/random_905.stl --seed 46 --text "hoist the object up"
 .venv/bin/python scripts/trace_result.py --library drag_one_hand
 
 For one (object of a built split, text, seed) of default ``genhoi generate``: the object's size and
@@ -19,6 +20,7 @@ import numpy as np
 
 from genhoi_core import skeleton
 from genhoi_core.data.store import HOIStore
+from genhoi_core.geometry.mesh import ObjectMesh
 from genhoi_core.geometry.rest_pose import rest_geometry
 from genhoi_core.motion_library import MotionLibrary, object_size
 from genhoi_core.pipeline import GenHOIPipeline
@@ -39,6 +41,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--data", help="a built split (genhoi data build), holding --object")
     parser.add_argument("--object", help="object name in --data")
+    parser.add_argument("--mesh", help="a mesh file instead of --data/--object (a held-out mesh)")
     parser.add_argument("--text", help="the prompt")
     parser.add_argument("--seed", type=int, default=0, help="generation seed")
     parser.add_argument("--library", metavar="TYPE", help="list the shipped library's motions of this type")
@@ -50,9 +53,10 @@ def main() -> None:
         for index in np.flatnonzero(library.interactions == args.library):
             print(_motion_line(library, int(index)))
         return
-    if not (args.data and args.object and args.text):
-        parser.error("--data, --object and --text are required (or --library TYPE)")
-    mesh = HOIStore(args.data).mesh(args.object)
+    if not (args.text and (args.mesh or (args.data and args.object))):
+        parser.error("--text and --data/--object or --mesh are required (or --library TYPE)")
+    mesh = ObjectMesh.load(args.mesh) if args.mesh else HOIStore(args.data).mesh(args.object)
+    args.object = args.object or args.mesh
     physics = sim_model.object_physics(mesh)
     print(f"{args.object}: extent {np.round(mesh.canonicalised()[0].extent, 2)} m, as it rests (larger, smaller, "
           f"height) {np.round(object_size(mesh, rest_geometry(mesh).tilt), 2)} m, mass {physics.mass_kg:.1f} kg; "

@@ -465,3 +465,103 @@ def test_a_free_hand_is_kept_above_the_floor(monkeypatch):
     clear = ~np.convolve(low, np.ones(19), mode="same").astype(bool)
     assert low.any() and clear.sum() > 20
     np.testing.assert_allclose(out.joints[clear], through.joints[clear], atol=1e-6)
+
+
+def _lagging_carry(seed: int) -> HOISequence:
+    """A generator one-hand carry spoiled as the shipped ContactDM spoils the hanging carries it was not
+    trained on: its object rises only half as high as the hand, and its contact label ends 14 frames
+    (0.47 s) early while the hand is still up."""
+    truth = generate_sequence(seed, interaction="carry_one_hand", split="seen")
+    start = contact_phases(truth.contacts, FinishingConfig())[0].start
+    lagging = truth.object_pos.copy()
+    lagging[start:, 2] = truth.object_pos[start, 2] + 0.5 * (truth.object_pos[start:, 2] - truth.object_pos[start, 2])
+    contacts = truth.contacts.copy()
+    contacts[-14:, :2] = 0.0
+    return dataclasses.replace(truth, object_pos=lagging, contacts=contacts)
+
+
+@pytest.mark.parametrize("seed, stop", [(0, 114), (4, 120)])
+def test_a_one_hand_carry_is_held_until_it_is_set_down(seed, stop):
+    """The arm cannot reach ContactDM's low object path, so the object follows the hand's frame; it is
+    let go where the hand has set it down (the ball of seed 0 near the end), or carried to the end of
+    the sequence (seed 4, whose hand never comes down): not dropped in mid-air. The hanging arm's
+    hand stays 3.4 cm from the surface (the palm offset; the last frames ease onto the floor) and the
+    result passes the MuJoCo check and the text's rule. Before, the early label pulled the object to
+    the floor under the hand, no grasp reached it, and it was left where it lay."""
+    from genhoi_core.metrics.compliance import surface_distance, text_compliance
+
+    out = finish(_lagging_carry(seed), interaction="carry_one_hand")
+    finishing = out.metadata["finishing"]
+    assert finishing["unreachable_phases_dropped"] == []
+    (phase,) = finishing["phases"]
+    assert phase["mode"] == "hands" and phase["stop"] == stop
+    hand = [skeleton.LEFT_HAND, skeleton.RIGHT_HAND][phase["hands"][0]]
+    held = surface_distance(out, [hand])[phase["start"] + 10:stop - 3, 0]  # after the reach, before the release
+    assert held.max() < 0.04  # metres
+    assert text_compliance(out, interaction="carry_one_hand").passed
+    assert check_plausibility(out).plausible
+
+
+def test_where_a_carry_is_let_go():
+    from genhoi_core.stages.finishing import _SET_DOWN_HEIGHT, _set_down_stop
+
+    raised = np.r_[np.zeros(10), np.full(20, 0.5), np.linspace(0.5, 0.0, 11), np.zeros(9)]  # (50,) metres
+    assert _SET_DOWN_HEIGHT == 0.05
+    assert _set_down_stop(raised, 8, 50) == 8  # on the floor at its label's end: kept
+    assert _set_down_stop(raised, 20, 50) == 40  # first frame within 5 cm, after the label's end
+    assert _set_down_stop(raised, 20, 35) is None  # still up when the next phase begins: held through the gap
+    assert _set_down_stop(np.full(50, 0.5), 20, 50) == 50  # never set down: carried to the end
+
+
+def test_a_slanted_pole_is_grasped_at_its_side_near_the_middle():
+    """A 1 m pole 30 degrees off the hand's direction: the hand meets its side 5 cm from its axis,
+    not its far end (0.43 m along that direction), so its centre is placed within reach."""
+    import trimesh
+
+    from genhoi_core.stages.finishing import _depth_toward
+
+    pole = trimesh.creation.box((1.0, 0.05, 0.05))
+    rotation = rotations.axis_angle_to_matrix(np.array([0.0, 0.0, np.radians(30.0)]))
+    depth = _depth_toward(pole, rotation, np.array([1.0, 0.0, 0.0]))
+    np.testing.assert_allclose(depth, 0.025 / np.sin(np.radians(30.0)), atol=1e-6)  # metres
+    assert np.abs(pole.vertices @ rotation.T @ [1.0, 0.0, 0.0]).max() > 0.43
+
+
+@pytest.mark.parametrize("seed", [0, 3])
+def test_a_push_in_the_hands_frame_starts_beyond_the_palms(seed):
+    """A push whose object follows the hands' frame (where ContactDM's own path is out of reach) starts
+    with the object's near face at the palms, as ContactDM's object lies beyond them, not centred
+    between them (a lift held from the sides), which put the hands inside it. The palms stay 3.3 cm
+    off its surface (the palm offset), and MuJoCo passes the push."""
+    from genhoi_core.data.types import get_type
+    from genhoi_core.metrics.compliance import text_compliance
+    from genhoi_core.stages import finishing
+
+    truth = generate_sequence(seed, interaction="push", split="seen")
+    start = contact_phases(truth.contacts, FinishingConfig())[0].start
+    out, unreachable, _ = finishing._finish_once(truth, truth.object_mesh, FinishingConfig(), {start: "hands"},
+                                                 None, get_type("push"), {})
+    assert unreachable == [] and out.metadata["finishing"]["phases"][0]["mode"] == "hands"
+    hands = out.joints[:, [skeleton.LEFT_HAND, skeleton.RIGHT_HAND]]
+    local = np.einsum("tji,thj->thi", out.object_rot, hands - out.object_pos[:, None])
+    depth = finishing.mesh_geometry(truth.object_mesh).sdf(local.reshape(-1, 3)).reshape(-1, 2)
+    np.testing.assert_allclose(depth[start], 0.033, atol=0.002)  # metres
+    assert depth[start:].min() > 0.03
+    assert text_compliance(out, interaction="push").passed and check_plausibility(out).plausible
+
+
+def test_a_gap_in_the_label_with_the_object_in_the_air_is_not_a_release():
+    """ContactDM's label of the carry above breaks for 10 frames mid-walk (a gap longer than the 6 frames
+    that phases close by themselves), with the hand up: the object is held through it, as one phase,
+    instead of being lowered to the floor under the hand and dropped."""
+    from genhoi_core.metrics.compliance import text_compliance
+
+    spoiled = _lagging_carry(4)
+    contacts = spoiled.contacts.copy()
+    contacts[60:70, :2] = 0.0
+    assert len(contact_phases(contacts, FinishingConfig())) == 2
+    out = finish(dataclasses.replace(spoiled, contacts=contacts), interaction="carry_one_hand")
+    (phase,) = out.metadata["finishing"]["phases"]
+    assert phase["mode"] == "hands" and phase["stop"] == out.num_frames
+    assert out.metadata["finishing"]["unreachable_phases_dropped"] == []
+    assert text_compliance(out, interaction="carry_one_hand").passed and check_plausibility(out).plausible

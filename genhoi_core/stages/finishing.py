@@ -25,8 +25,10 @@ This stage turns the plan into one rigid-body story that every consumer gets:
    then points on the object's sides; the first the arms reach without entering
    the object wins. The arms are re-solved to it with the data generator's
    two-bone IK, blended in and out over a short reach so no new seam appears. A
-   phase the arms cannot reach this way follows the hands' frame instead, and one
-   they cannot reach at all is dropped (the object stays at rest).
+   phase the arms cannot reach this way follows the hands' frame instead (the
+   object starts at the palms, clear of the hands' approach; a lifted one is held
+   until the hand sets it down, through gaps in the labels), and one they cannot
+   reach at all is dropped (the object stays at rest).
    A retrieved motion that kicks (its foot and frames known, ``foot_contact``)
    has one phase instead: the foot drives the object (:mod:`.foot_drive`).
 5. **Contact labels** are rewritten to the phases, the only frames where a hand
@@ -74,6 +76,9 @@ _MIN_ELBOW_SWIVEL = 0.02  # m; an elbow this far off the shoulder-wrist line kee
 _ARM_DEPTH_OK = 0.01  # m; a grasp whose arm capsules go no deeper than this into the object is kept as it is
 _MIN_HEAD_ABOVE_PELVIS = 0.02  # m; the head joint is kept at least this far above the pelvis joint
 _HAND_FLOOR_CLEARANCE = 0.05  # m; a hand joint not on the object is kept at least this high (the hand capsule)
+_SET_DOWN_HEIGHT = 0.05  # m; a hand-carried object this close to its resting height is set down, not dropped
+_MAX_CARRY_SHIFT = 0.05  # m; a carried object moves at most this far to where its hand holds it
+_CLEAR_ITERATIONS = 4  # steps that move an object placed at the hands out of their way
 _UNFOLD_WINDOW = 9  # frames; the trunk correction's smooth envelope
 _UNFOLD_ITERATIONS = 3
 _HEAD = skeleton.joint_index("head")
@@ -245,6 +250,31 @@ def _surface_along(tmesh, origin: np.ndarray, direction: np.ndarray) -> tuple[np
     if normal @ direction < 0:
         normal = -normal
     return np.asarray(locations[far], np.float64), normal
+
+
+def _depth_toward(tmesh, rotation: np.ndarray, toward: np.ndarray) -> float:
+    """How far behind the surface point a hand at -``toward`` grasps (the ray of :func:`grasp_points`
+    from the object's origin) the origin lies along world ``toward``: the reach to its centre.
+
+    An elongated object at a slant is grasped on its side near its middle, not at its far end
+    (the largest extent along ``toward``, which would put the centre out of the hand's reach)."""
+    hit = _surface_along(tmesh, np.zeros(3), rotation.T @ -toward)
+    if hit is None:  # open mesh: its largest extent
+        return float(np.abs(tmesh.vertices @ rotation.T @ toward).max())
+    return float(-(rotation @ hit[0]) @ toward)
+
+
+def _clear_of_hands(sdf: GridSDF, hands: np.ndarray, position: np.ndarray, rotation: np.ndarray,
+                    toward: np.ndarray, clearance: float) -> np.ndarray:
+    """``position`` moved along ``toward`` until every hand joint position in ``hands`` (n, 3) is at
+    least ``clearance`` (m) outside the object posed at (``position``, ``rotation``)."""
+    position = position.copy()
+    for _ in range(_CLEAR_ITERATIONS):
+        gap = float(sdf((hands - position) @ rotation).min())
+        if gap >= clearance - 1e-4:
+            break
+        position += toward * (clearance - gap)
+    return position
 
 
 def grasp_points(tmesh, directions_local: np.ndarray, origin: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -652,12 +682,14 @@ def _finish_once(seq: HOISequence, mesh, config: FinishingConfig, modes: dict[in
     else:
         feet = foot_phases(joints, net_path, net_rot, sdf, phases, config) if feet_may_move_it else []
         phases = sorted(phases + feet, key=lambda p: p.start)
+    for phase in phases:
+        phase.mode = modes.get(phase.start, "object") if phase.hands else phase.mode
+        phase.lifts = _phase_lifts(phase, net_path, lift_asked, stays_on_floor, config)
+    phases = _held_through_gaps(phases, hands_now[:, :, 2])
     cursor = 0
     starts = []  # where each phase finds the object (m)
     for i, phase in enumerate(phases):
         s, e = phase.start, phase.stop
-        if phase.hands:
-            phase.mode = modes.get(s, "object")
         origin = hands_now[:, list(phase.hands or (0, 1))].mean(axis=1)  # (T, 3) the holding hands' frame origin
         if phase.mode == "kick":  # where the kicking foot meets it
             start_pos, yaw0 = kick[0][s].copy(), kick[1]
@@ -668,18 +700,24 @@ def _finish_once(seq: HOISequence, mesh, config: FinishingConfig, modes: dict[in
         else:  # ... or where the hands will find it, on the floor, square to the body
             quarter = np.pi / 2
             yaw0 = float(heading[s] + quarter * np.round((_yaw_of_object(net_rot[s], rest.tilt) - heading[s]) / quarter))
-            if len(phase.hands) == 2:
+            toward = M.normalize(np.r_[origin[s, :2] - root[s, :2], 0.0])  # from the body to the hand(s)
+            depth = _depth_toward(tmesh, _rz(yaw0) @ rest.tilt, toward)
+            ahead = (net_path[s] - origin[s]) @ toward  # ContactDM's object: beyond the hands, or between them
+            if len(phase.hands) == 2 and ahead < 0.5 * depth:  # held between the palms, from its sides
                 xy = origin[s, :2]
-            else:  # one hand touches the side of the object facing it
-                toward = M.normalize(np.r_[origin[s, :2] - root[s, :2], 0.0])
-                extent = np.abs(tmesh.vertices @ (_rz(yaw0) @ rest.tilt).T @ toward).max()
-                xy = origin[s, :2] + toward[:2] * (extent + config.palm_offset)
+            else:  # the palm(s) on the face toward the body (a push), where its grasp ray meets the surface,
+                # and no nearer to the hands on their way in than the palm offset (a slanted object's corner)
+                xy = origin[s, :2] + toward[:2] * (depth + config.palm_offset)
+                approach = hands_now[max(0, s - config.reach_frames):s + 1, list(phase.hands)].reshape(-1, 3)
+                xy = _clear_of_hands(sdf, approach, np.r_[xy, upright_z], _rz(yaw0) @ rest.tilt, toward,
+                                     config.palm_offset)[:2]
             start_pos = np.array([xy[0], xy[1], upright_z])
         start_pos[2] = upright_z
         starts.append(start_pos)
         obj_pos[cursor:s] = start_pos
         obj_yaw[cursor:s] = yaw0
 
+        raise_to = lift_asked if phase.hands and phase.mode not in ("foot", "kick") else 0.0
         if phase.mode == "kick":
             follow, yaw_t = kick[0][s:e].copy(), np.full(e - s, kick[1])
         elif phase.mode in ("object", "foot"):  # ContactDM's motion of the object, from where this phase finds it
@@ -699,12 +737,11 @@ def _finish_once(seq: HOISequence, mesh, config: FinishingConfig, modes: dict[in
                 follow = follow + config.hand_path_weight * (_running_median(carried) - follow)
         else:  # rigid with the hands' frame (origin + heading), from the grasp at s
             rel = _rz(-heading[s]) @ (start_pos - origin[s])
+            if e < T and phase.lifts:  # ContactDM's label may end with the hand still up: hold on until set down
+                limit = phases[i + 1].start if i + 1 < len(phases) else T
+                e = phase.stop = _set_down_stop(origin[:, 2] - origin[s, 2], e, limit) or e
             follow = origin[s:e] + np.einsum("tij,j->ti", _rz(heading[s:e]), rel)
             yaw_t = yaw0 + (heading[s:e] - heading[s])
-        rise = net_path[s:e, 2].max() - net_path[s, 2]
-        raise_to = lift_asked if phase.hands and phase.mode not in ("foot", "kick") else 0.0
-        phase.lifts = (bool(rise >= config.lift_min_rise or raise_to > 0.0) and not stays_on_floor
-                       and phase.mode not in ("foot", "kick"))  # kicked: it slides
         if phase.lifts:
             z = follow[:, 2]
             if e < T:  # it is put down again: end on the floor, correction spread over the phase
@@ -751,9 +788,10 @@ def _finish_once(seq: HOISequence, mesh, config: FinishingConfig, modes: dict[in
         dirs_local = dirs_world @ obj_rot_s  # world -> object frame (R^T d)
         up_local = obj_rot_s.T @ np.array([0.0, 0.0, 1.0])
         grasps = []
-        if phase.mode == "object":
-            # First where ContactDM put the hands at s, with ContactDM's own wrist rotations (their mean over
-            # the phase in the object frame); then the same points with the palm square to the surface.
+        if phase.mode in ("object", "hands"):
+            # First where ContactDM put the hands at s (in "hands" mode: where the hand takes the object,
+            # which then moves with it), with ContactDM's own wrist rotations (their mean over the phase
+            # in the object frame); then the same points with the palm square to the surface.
             phase_rot = np.einsum("tij,jk->tik", _rz(obj_yaw[s:e]), rest.tilt)
             nearest = nearest_grasps(tmesh, sdf, (hands_now[s, hands] - obj_pos[s]) @ obj_rot_s)
             wrist_local = np.einsum("tji,thjk->thik", phase_rot, global_rot[s:e][:, [_WRISTS[k] for k in hands]])
@@ -813,6 +851,10 @@ def _finish_once(seq: HOISequence, mesh, config: FinishingConfig, modes: dict[in
     else:
         joints, global_rot = _pose(root, own_rot, offsets)
         local_rot, joints, _ = solve_arms(limbs, joints, global_rot, root, hand_target, hand_rot, weight)
+    if any(p.mode == "hands" for p in phases):
+        obj_pos = _carried_where_held(phases, joints, hand_target, obj_pos, upright_z, config)
+        joints, global_rot = _pose(root, own_rot, offsets)
+        local_rot, joints, _ = solve_arms(limbs, joints, global_rot, root, hand_target, hand_rot, weight)
     error = np.linalg.norm(joints[:, list(_HANDS)] - hand_target, axis=-1)
     # The frames an object waits for its hand are the hand's approach, not a missed grasp.
     unreachable = [p for p in phases if (error[p.start + waits.get(p.start, 0):p.stop][:, list(p.hands)]
@@ -835,6 +877,34 @@ def _finish_once(seq: HOISequence, mesh, config: FinishingConfig, modes: dict[in
         metadata=metadata), unreachable, late
 
 
+def _carried_where_held(phases, joints, hand_target, obj_pos, upright_z: float, config) -> np.ndarray:
+    """``obj_pos`` with each hand-carried phase moved by how far its arms stop short of their grasps.
+
+    The object follows the hands' frame (mode "hands"), but the grasp's fixed wrist rotation can
+    leave an arm at full stretch (a hanging carry) a few centimetres short of it: the object then
+    hangs where the hand holds it. Only a lifted object moves so (one kept on the floor stays on it),
+    by at most ``_MAX_CARRY_SHIFT`` (an arm farther off has not reached its grasp, which finishing
+    reports); the shift eases in from the pick-up and out before a put-down (the object rests on the
+    floor there), and never takes it below its resting height. ``hand_target`` is moved with it, in
+    place.
+    """
+    obj_pos = obj_pos.copy()
+    T = len(obj_pos)
+    for p in phases:
+        if p.mode != "hands" or not p.hands or not p.lifts:
+            continue
+        s, e, hands = p.start, p.stop, list(p.hands)
+        short = (joints[s:e, [_HANDS[k] for k in hands]] - hand_target[s:e, hands]).mean(axis=1)
+        length = np.linalg.norm(short, axis=1, keepdims=True)
+        short = short * np.minimum(1.0, _MAX_CARRY_SHIFT / np.maximum(length, 1e-12))
+        ease = _lift_envelope(e - s, put_down=e < T) if config.reach_frames else np.ones(e - s)
+        moved = obj_pos[s:e] + M.gaussian_smooth(short, config.path_smoothing_frames) * ease[:, None]
+        moved[:, 2] = np.maximum(moved[:, 2], upright_z)
+        hand_target[s:e, hands] += (moved - obj_pos[s:e])[:, None]
+        obj_pos[s:e] = moved
+    return obj_pos
+
+
 def _lift_envelope(n: int, *, put_down: bool) -> np.ndarray:
     """(n,) in [0, 1]: 0 at the pick-up, 1 after ``_LIFT_RAMP_FRAMES`` (fewer in a short phase), and back
     to 0 at the end when the object is put down."""
@@ -844,6 +914,47 @@ def _lift_envelope(n: int, *, put_down: bool) -> np.ndarray:
     if put_down:
         up = np.minimum(up, M.smoothstep(np.clip((n - 1 - t) / ramp, 0.0, 1.0)))
     return up
+
+
+def _set_down_stop(raised: np.ndarray, stop: int, limit: int) -> int | None:
+    """Where a hand-carried phase lets go: ``stop`` if the object is back within ``_SET_DOWN_HEIGHT``
+    of its resting height there (``raised`` (T,): metres above it, the carrying hand's rise since the
+    grasp), else the first later frame before ``limit`` where it is; with none, ``limit`` when that
+    is the end of the sequence (carried to the end), else None (it is still up when the next phase
+    begins)."""
+    down = np.flatnonzero(raised[stop - 1:limit] <= _SET_DOWN_HEIGHT)
+    if down.size:
+        return stop + int(down[0])
+    return limit if limit == len(raised) else None
+
+
+def _phase_lifts(phase: ContactPhase, net_path: np.ndarray, lift_asked: float, stays_on_floor: bool,
+                 config: FinishingConfig) -> bool:
+    """Whether ``phase`` lifts the object: ContactDM raised it by ``config.lift_min_rise`` or the text
+    asks for a lift (``lift_asked`` > 0, held phases), unless the text keeps it on the floor; a foot
+    or a kick never lifts it (kicked: it slides)."""
+    if stays_on_floor or phase.mode in ("foot", "kick"):
+        return False
+    rise = net_path[phase.start:phase.stop, 2].max() - net_path[phase.start, 2]
+    return bool(rise >= config.lift_min_rise or (lift_asked > 0.0 and phase.hands))
+
+
+def _held_through_gaps(phases: list[ContactPhase], hand_z: np.ndarray) -> list[ContactPhase]:
+    """``phases`` with each hand-carried lifting phase joined to the next held one when its hands
+    (``hand_z`` (T, 2), metres) have not set the object down before that one begins: a gap in
+    ContactDM's labels with the object in the air is not a release (it would fall)."""
+    joined: list[ContactPhase] = []
+    for phase in phases:
+        last = joined[-1] if joined else None
+        if (last is not None and last.mode == "hands" and last.lifts and last.hands and phase.hands
+                and phase.mode in ("hands", "object")):
+            raised = hand_z[:, list(last.hands)].mean(axis=1) - hand_z[last.start, list(last.hands)].mean()
+            if _set_down_stop(raised, last.stop, phase.start) is None:
+                last.stop = phase.stop
+                last.hands = tuple(sorted(set(last.hands) | set(phase.hands)))
+                continue
+        joined.append(phase)
+    return joined
 
 
 def _waiting(path: np.ndarray, wait: int) -> np.ndarray:
