@@ -1,6 +1,6 @@
 """Where GenHOI's T_obj comes from: per sequence, GenHOI (full) against keyframe interpolation.
 
-.venv/bin/python scripts/t_obj_by_sequence.py --data DIR/test_seen [--count 32] [--worst 8]
+.venv/bin/python scripts/t_obj_by_sequence.py --data DIR/test_seen [--count 32] [--worst 8] [--weights W]
 
 DIR/test_SPLIT is a test split as ``genhoi eval --data-dir DIR`` builds it. For each of its first
 COUNT sequences, both rows exactly as Tables 1-3 generate them (``evaluation.generation``: the
@@ -38,9 +38,10 @@ def main() -> None:
     parser.add_argument("--data", required=True, help="a test split folder (genhoi eval --data-dir DIR: DIR/test_*)")
     parser.add_argument("--count", type=int, default=32, help="its first COUNT sequences (default 32, the tables')")
     parser.add_argument("--worst", type=int, default=8, help="list this many where GenHOI loses most")
+    parser.add_argument("--weights", default=None, help="a weights folder other than the shipped one")
     args = parser.parse_args()
     store = HOIStore(args.data)
-    pipeline = GenHOIPipeline.from_pretrained()
+    pipeline = GenHOIPipeline.from_pretrained(args.weights)
     keyframes = rep.keyframe_indices(rep.WINDOW_FRAMES, pipeline.contactdm.config.num_keyframes)
     t_obj = {row: [] for row in ROWS}
     lines = []
