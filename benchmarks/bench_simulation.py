@@ -121,8 +121,11 @@ def step_profile(name: str, seq: HOISequence) -> None:
     th, settings = P.PlausibilityThresholds(), P.SimSettings()
     sim = sim_model.build_model(seq, timestep=settings.max_timestep_s)
     human, obj = sim_model.human_pose_arrays(seq), P._object_trajectory(seq)
-    P._dynamic_pass(sim, seq, human, obj, th, settings, P._kinematic_pass(sim, seq, human, obj, th))
+    kinematic = P._kinematic_pass(sim, seq, human, obj, th)
+    P._dynamic_pass(sim, seq, human, obj, th, settings, kinematic)
     timer = sim.data.timer
+    iterations, floor_contacts, other_contacts = _solver_stats(
+        lambda: P._dynamic_pass(sim, seq, human, obj, th, settings, kinematic))
     steps = timer[mujoco.mjtTimer.mjTIMER_STEP].number
     parts = ", ".join(f"{label} {timer[t].duration / steps * 1e6:.1f} us" for label, t in (
         ("collision", mujoco.mjtTimer.mjTIMER_POS_COLLISION), ("constraint build", mujoco.mjtTimer.mjTIMER_POS_MAKE),
@@ -130,6 +133,32 @@ def step_profile(name: str, seq: HOISequence) -> None:
     print(f"   {name}: {steps} mj_step, {timer[mujoco.mjtTimer.mjTIMER_STEP].duration / steps * 1e6:.1f} us each "
           f"({parts}); stepping alone {timer[mujoco.mjtTimer.mjTIMER_STEP].duration * 1000:.1f} ms = "
           f"{seq.duration_s / timer[mujoco.mjtTimer.mjTIMER_STEP].duration:.0f}x real time at most")
+    print(f"   {name}: solver iterations per mj_step (Newton, tolerance {sim.model.opt.tolerance:g}, cap "
+          f"{sim.model.opt.iterations}): 1 in {np.mean(iterations <= 1):.0%}, <= 3 in {np.mean(iterations <= 3):.0%}, "
+          f"max {iterations.max()}, mean {iterations.mean():.2f} -- a lower cap or tolerance has little to cut; "
+          f"contacts per step: {floor_contacts.mean():.1f} with the floor, {other_contacts.mean():.1f} others")
+
+
+def _solver_stats(dynamic_pass) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per mj_step of one ``dynamic_pass()`` (mj_step wrapped meanwhile): MjData.solver_niter, and the
+    contacts with a world-body geom (the floor) and the other contacts."""
+    import mujoco
+
+    iterations, floor, other, step = [], [], [], mujoco.mj_step
+
+    def counted(m, d, *args):
+        step(m, d, *args)
+        iterations.append(int(d.solver_niter[0]))
+        world = sum(m.geom_bodyid[c.geom1] == 0 or m.geom_bodyid[c.geom2] == 0 for c in d.contact[:d.ncon])
+        floor.append(world)
+        other.append(d.ncon - world)
+
+    mujoco.mj_step = counted
+    try:
+        dynamic_pass()
+    finally:
+        mujoco.mj_step = step
+    return np.asarray(iterations), np.asarray(floor), np.asarray(other)
 
 
 def compare_timestep(timestep_s: float, count: int) -> None:
@@ -164,7 +193,7 @@ def compare_timestep(timestep_s: float, count: int) -> None:
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=5)
-    parser.add_argument("--profile-steps", action="store_true", help="also print MuJoCo's per-step timers")
+    parser.add_argument("--profile-steps", action="store_true", help="also print MuJoCo's per-step timers, solver iterations and contacts")
     parser.add_argument("--compare-timestep", type=float, default=None, metavar="S",
                         help="also compare the check with a physics step of S seconds on generator sequences")
     parser.add_argument("--compare-count", type=int, default=12, help="sequences for --compare-timestep")
