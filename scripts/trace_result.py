@@ -56,9 +56,9 @@ def main() -> None:
     if not (args.text and (args.mesh or (args.data and args.object))):
         parser.error("--text and --data/--object or --mesh are required (or --library TYPE)")
     mesh = ObjectMesh.load(args.mesh) if args.mesh else HOIStore(args.data).mesh(args.object)
-    args.object = args.object or args.mesh
+    name = args.mesh or args.object
     physics = sim_model.object_physics(mesh)
-    print(f"{args.object}: extent {np.round(mesh.canonicalised()[0].extent, 2)} m, as it rests (larger, smaller, "
+    print(f"{name}: extent {np.round(mesh.canonicalised()[0].extent, 2)} m, as it rests (larger, smaller, "
           f"height) {np.round(object_size(mesh, rest_geometry(mesh).tilt), 2)} m, mass {physics.mass_kg:.1f} kg; "
           f"read as {pipeline.text_interaction(args.text)}")
     result = pipeline.generate(args.text, mesh, seed=args.seed)

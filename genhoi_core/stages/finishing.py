@@ -685,7 +685,7 @@ def _finish_once(seq: HOISequence, mesh, config: FinishingConfig, modes: dict[in
     for phase in phases:
         phase.mode = modes.get(phase.start, "object") if phase.hands else phase.mode
         phase.lifts = _phase_lifts(phase, net_path, lift_asked, stays_on_floor, config)
-    phases = _held_through_gaps(phases, hands_now[:, :, 2])
+    phases = _held_until_set_down(phases, hands_now[:, :, 2])
     cursor = 0
     starts = []  # where each phase finds the object (m)
     for i, phase in enumerate(phases):
@@ -701,7 +701,8 @@ def _finish_once(seq: HOISequence, mesh, config: FinishingConfig, modes: dict[in
             quarter = np.pi / 2
             yaw0 = float(heading[s] + quarter * np.round((_yaw_of_object(net_rot[s], rest.tilt) - heading[s]) / quarter))
             toward = M.normalize(np.r_[origin[s, :2] - root[s, :2], 0.0])  # from the body to the hand(s)
-            depth = _depth_toward(tmesh, _rz(yaw0) @ rest.tilt, toward)
+            rot0 = _rz(yaw0) @ rest.tilt
+            depth = _depth_toward(tmesh, rot0, toward)
             ahead = (net_path[s] - origin[s]) @ toward  # ContactDM's object: beyond the hands, or between them
             if len(phase.hands) == 2 and ahead < 0.5 * depth:  # held between the palms, from its sides
                 xy = origin[s, :2]
@@ -709,8 +710,7 @@ def _finish_once(seq: HOISequence, mesh, config: FinishingConfig, modes: dict[in
                 # and no nearer to the hands on their way in than the palm offset (a slanted object's corner)
                 xy = origin[s, :2] + toward[:2] * (depth + config.palm_offset)
                 approach = hands_now[max(0, s - config.reach_frames):s + 1, list(phase.hands)].reshape(-1, 3)
-                xy = _clear_of_hands(sdf, approach, np.r_[xy, upright_z], _rz(yaw0) @ rest.tilt, toward,
-                                     config.palm_offset)[:2]
+                xy = _clear_of_hands(sdf, approach, np.r_[xy, upright_z], rot0, toward, config.palm_offset)[:2]
             start_pos = np.array([xy[0], xy[1], upright_z])
         start_pos[2] = upright_z
         starts.append(start_pos)
@@ -737,9 +737,6 @@ def _finish_once(seq: HOISequence, mesh, config: FinishingConfig, modes: dict[in
                 follow = follow + config.hand_path_weight * (_running_median(carried) - follow)
         else:  # rigid with the hands' frame (origin + heading), from the grasp at s
             rel = _rz(-heading[s]) @ (start_pos - origin[s])
-            if e < T and phase.lifts:  # ContactDM's label may end with the hand still up: hold on until set down
-                limit = phases[i + 1].start if i + 1 < len(phases) else T
-                e = phase.stop = _set_down_stop(origin[:, 2] - origin[s, 2], e, limit) or e
             follow = origin[s:e] + np.einsum("tij,j->ti", _rz(heading[s:e]), rel)
             yaw_t = yaw0 + (heading[s:e] - heading[s])
         if phase.lifts:
@@ -897,7 +894,7 @@ def _carried_where_held(phases, joints, hand_target, obj_pos, upright_z: float, 
         short = (joints[s:e, [_HANDS[k] for k in hands]] - hand_target[s:e, hands]).mean(axis=1)
         length = np.linalg.norm(short, axis=1, keepdims=True)
         short = short * np.minimum(1.0, _MAX_CARRY_SHIFT / np.maximum(length, 1e-12))
-        ease = _lift_envelope(e - s, put_down=e < T) if config.reach_frames else np.ones(e - s)
+        ease = _lift_envelope(e - s, put_down=e < T)
         moved = obj_pos[s:e] + M.gaussian_smooth(short, config.path_smoothing_frames) * ease[:, None]
         moved[:, 2] = np.maximum(moved[:, 2], upright_z)
         hand_target[s:e, hands] += (moved - obj_pos[s:e])[:, None]
@@ -939,21 +936,32 @@ def _phase_lifts(phase: ContactPhase, net_path: np.ndarray, lift_asked: float, s
     return bool(rise >= config.lift_min_rise or (lift_asked > 0.0 and phase.hands))
 
 
-def _held_through_gaps(phases: list[ContactPhase], hand_z: np.ndarray) -> list[ContactPhase]:
-    """``phases`` with each hand-carried lifting phase joined to the next held one when its hands
-    (``hand_z`` (T, 2), metres) have not set the object down before that one begins: a gap in
-    ContactDM's labels with the object in the air is not a release (it would fall)."""
+def _held_until_set_down(phases: list[ContactPhase], hand_z: np.ndarray) -> list[ContactPhase]:
+    """``phases`` with each phase that carries the object aloft in the hands' frame (mode "hands",
+    lifting) let go only where its hands (``hand_z`` (T, 2), metres) have set it down: ContactDM's
+    label may end with the hand still up. Such a phase ends at :func:`_set_down_stop`; when the
+    next held phase begins first, the two are one (a gap in the labels with the object in the air
+    is not a release: it would fall)."""
+    def aloft(phase):
+        return phase.mode == "hands" and phase.lifts and bool(phase.hands)
+
+    def raised(phase):
+        hands = list(phase.hands)
+        return hand_z[:, hands].mean(axis=1) - hand_z[phase.start, hands].mean()
+
     joined: list[ContactPhase] = []
     for phase in phases:
         last = joined[-1] if joined else None
-        if (last is not None and last.mode == "hands" and last.lifts and last.hands and phase.hands
-                and phase.mode in ("hands", "object")):
-            raised = hand_z[:, list(last.hands)].mean(axis=1) - hand_z[last.start, list(last.hands)].mean()
-            if _set_down_stop(raised, last.stop, phase.start) is None:
-                last.stop = phase.stop
-                last.hands = tuple(sorted(set(last.hands) | set(phase.hands)))
-                continue
+        if (last is not None and aloft(last) and phase.hands and phase.mode in ("hands", "object")
+                and _set_down_stop(raised(last), last.stop, phase.start) is None):
+            last.stop = phase.stop
+            last.hands = tuple(sorted(set(last.hands) | set(phase.hands)))
+            continue
         joined.append(phase)
+    for i, phase in enumerate(joined):
+        if aloft(phase):
+            limit = joined[i + 1].start if i + 1 < len(joined) else len(hand_z)
+            phase.stop = _set_down_stop(raised(phase), phase.stop, limit) or phase.stop
     return joined
 
 
