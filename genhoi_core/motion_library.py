@@ -15,16 +15,17 @@ from __future__ import annotations
 import os
 import zipfile
 import zlib
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 import torch
 
-from genhoi_core import rotations
+from genhoi_core import rotations, skeleton
 from genhoi_core.errors import FileFormatError
 from genhoi_core.fileio import atomic_open
 from genhoi_core.sequence import HOISequence, check_fps
+from genhoi_core.text.sides import SIDES, named_side
 
 LIBRARY_FORMAT_VERSION = 3  # 2 adds interactions and object_sizes, 3 foot_contacts; versions 1-2 still load
 _NO_FOOT_CONTACT = (-1, -1, -1)  # foot_contacts row of a motion in which no foot drives the object
@@ -48,6 +49,7 @@ class MotionLibrary:
     # (N, 3) int (format 3): [foot (0 left, 1 right), c0, c1], the kicking foot on the object for frames
     # c0 <= t < c1 (the generator's ``foot_contact_interval``); -1 in every column for a motion without a kick
     foot_contacts: np.ndarray | None = None
+    _hand_sides: list | None = field(default=None, init=False, repr=False, compare=False)  # hand_side, computed once
 
     @classmethod
     def from_sequences(cls, sequences: list[HOISequence], encoder) -> "MotionLibrary":
@@ -191,16 +193,50 @@ class MotionLibrary:
         return [(i, self.texts[best_text[i]], float(score[i])) for i in order]
 
     def retrieve(self, text_emb: torch.Tensor, *, num_frames: int, interaction: str | None = None,
-                 size: np.ndarray | None = None, count: int = 1, by_height: bool = True) -> list[HOISequence]:
+                 size: np.ndarray | None = None, count: int = 1, by_height: bool = True,
+                 hand: str | None = None, foot: str | None = None) -> list[HOISequence]:
         """``count`` motions (repeated when fewer), each held at its last frame if ``num_frames`` is longer:
         the best-ranked ones (:meth:`ranked`), alternating, from the second on and when ``by_height``, with
-        the best-ranked of those made for an object of the nearest height (:meth:`height_ranked`)."""
+        the best-ranked of those made for an object of the nearest height (:meth:`height_ranked`).
+
+        ``hand`` / ``foot`` ("left", "right"): the side the text names. Only the motions done with that
+        hand (their texts name it) or kicking with that foot are taken, where the library has any; else a
+        motion done with the other side is mirrored (:meth:`needs_mirror`). Mirroring is the fallback
+        because it also turns the rest of the motion round: a put-down to the right becomes one to the left.
+        """
         ranked = self.ranked(text_emb, interaction=interaction, size=size)
+        ranked = [r for r in ranked if not self.needs_mirror(r[0], hand=hand, foot=foot)] or ranked
         if by_height and size is not None and self.object_sizes is not None and count > 1:
             nearest_height = self.height_ranked(ranked, float(np.asarray(size, np.float64)[2]))
             mixed = [x for pair in zip(ranked, nearest_height) for x in pair]
             ranked = list({i: (i, text, score) for i, text, score in mixed}.values())
-        return [self._motion(*ranked[i % len(ranked)], num_frames=num_frames) for i in range(count)]
+        chosen = [ranked[i % len(ranked)] for i in range(count)]
+        return [self._motion(*c, num_frames=num_frames, mirrored=self.needs_mirror(c[0], hand=hand, foot=foot))
+                for c in chosen]
+
+    def needs_mirror(self, index: int, *, hand: str | None = None, foot: str | None = None) -> bool:
+        """Whether motion ``index`` uses the other side of the body than the one asked for: a named side
+        differs from the motion's own and none agrees (a motion whose side is unknown is kept)."""
+        own = (self.hand_side(index), self.foot_side(index))
+        pairs = [(want, have) for want, have in zip((hand, foot), own) if want is not None and have is not None]
+        return any(want != have for want, have in pairs) and not any(want == have for want, have in pairs)
+
+    def hand_side(self, index: int) -> str | None:
+        """"left" / "right": the hand motion ``index``'s own texts name (the generator's), None if they name none."""
+        if self._hand_sides is None:
+            named = [set() for _ in range(len(self))]
+            for text, owner in zip(self.texts, self.text_motion):
+                side = named_side(text, "hand")
+                if side is not None:
+                    named[int(owner)].add(side)
+            self._hand_sides = [s.pop() if len(s) == 1 else None for s in named]
+        return self._hand_sides[index]
+
+    def foot_side(self, index: int) -> str | None:
+        """"left" / "right": the foot that kicks in motion ``index`` (format 3), None without a kick."""
+        if self.foot_contacts is None or self.foot_contacts[index, 0] < 0:
+            return None
+        return SIDES[int(self.foot_contacts[index, 0])]
 
     def height_ranked(self, ranked: list[tuple[int, str, float]], height_m: float) -> list[tuple[int, str, float]]:
         """``ranked`` (as :meth:`ranked` returns it) reordered by how close each motion's object height
@@ -210,21 +246,26 @@ class MotionLibrary:
         gap = [round(abs(float(self.object_sizes[i, 2]) - height_m) / HEIGHT_STEP_M) for i, _, _ in ranked]
         return [ranked[k] for k in sorted(range(len(ranked)), key=lambda k: gap[k])]
 
-    def _motion(self, index: int, text: str, score: float, *, num_frames: int) -> HOISequence:
+    def _motion(self, index: int, text: str, score: float, *, num_frames: int, mirrored: bool = False) -> HOISequence:
         frames = np.minimum(np.arange(num_frames), self.root_pos.shape[1] - 1)
+        root_pos = self.root_pos[index][frames]
         local = rotations.rot6d_to_matrix(self.local_rot6d[index][frames].astype(np.float64))
+        offsets = self.rest_offsets[index]
+        if mirrored:
+            root_pos, local, offsets = skeleton.mirrored_motion(root_pos, local, offsets)
         count = len(frames)
-        metadata = {"retrieved_text": text, "retrieval_score": score, "library_index": index}
+        metadata = {"retrieved_text": text, "retrieval_score": score, "library_index": index,
+                    "retrieval_mirrored": bool(mirrored)}
         if self.interactions is not None:
             metadata["retrieved_interaction"] = str(self.interactions[index])
         if self.foot_contacts is not None and self.foot_contacts[index, 0] >= 0:
             foot, c0, c1 = (int(x) for x in self.foot_contacts[index])
             if c0 < count:  # the kick is within the requested frames
-                metadata["library_foot_contact"] = [foot, c0, min(c1, count)]
+                metadata["library_foot_contact"] = [1 - foot if mirrored else foot, c0, min(c1, count)]
         return HOISequence.from_local_rotations(
-            root_pos=self.root_pos[index][frames], local_rot=local, object_pos=np.zeros((count, 3)),
+            root_pos=root_pos, local_rot=local, object_pos=np.zeros((count, 3)),
             object_rot=np.tile(np.eye(3), (count, 1, 1)), contacts=np.zeros((count, 4)),
-            rest_offsets=self.rest_offsets[index], fps=self.fps, metadata=metadata)
+            rest_offsets=offsets, fps=self.fps, metadata=metadata)
 
 
 def object_size(mesh, tilt: np.ndarray | None = None) -> np.ndarray:

@@ -42,6 +42,7 @@ from genhoi_core.stages import finishing as stage3
 from genhoi_core.stages import verify
 from genhoi_core.stages.densify import WINDOW_OVERLAP, GenerationCancelled
 from genhoi_core.text import make_text_encoder, validate_text
+from genhoi_core.text.sides import named_side
 
 DEFAULT_WEIGHTS_DIR = Path(__file__).resolve().parent / "weights"
 SAMPLERS = ("ddim", "ddpm")
@@ -234,7 +235,7 @@ class GenHOIPipeline:
             motions = [motion] * count
         else:
             motions = self._motions_from_source(source, text_emb, geometry, num_frames, generator, sampler,
-                                                callback, count, interaction=interaction, mesh=mesh)
+                                                callback, count, interaction=interaction, mesh=mesh, text=text)
         timings["motion"] = time.perf_counter() - t0
 
         raw, all_keyframes, all_poses = self._stages_1_2(text, mesh, geometry, text_emb, motions, num_frames,
@@ -361,7 +362,7 @@ class GenHOIPipeline:
 
     def _motions_from_source(self, source, text_emb, geometry, num_frames, generator, sampler, callback, count,
                              start: rep.CanonicalFrame | None = None, interaction: str | None = None,
-                             mesh: ObjectMesh | None = None) -> list[HOISequence]:
+                             mesh: ObjectMesh | None = None, text: str = "") -> list[HOISequence]:
         if source == "retrieval":
             from genhoi_core.motion_library import object_size
             from genhoi_core.geometry.rest_pose import rest_geometry
@@ -372,9 +373,11 @@ class GenHOIPipeline:
             # of about this size, alternating with those of its height where hands move it (one motion per
             # candidate, so best-of-N chooses among different motions). Its size as it rests on the floor,
             # where finishing puts it: the library's objects stand upright, so theirs is their canonical one.
+            # A motion done with the other hand or foot than the text names is mirrored.
             return self.motion_library.retrieve(
                 text_emb[0].cpu(), num_frames=num_frames, count=count,
                 interaction=interaction, by_height=_moved_by_hands(interaction),
+                hand=named_side(text, "hand"), foot=named_side(text, "foot"),
                 size=object_size(mesh, rest_geometry(mesh).tilt) if mesh is not None else None)
         if self.prior is None:
             raise OptionsError("no motion prior is installed; pass a motion or use retrieval")

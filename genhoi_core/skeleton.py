@@ -147,3 +147,33 @@ def global_to_local_rotations(global_rot):
         local.append(g[..., PARENTS[j], :, :].transpose(-1, -2) @ g[..., j, :, :])
     out = torch.stack(local, dim=-3)
     return out.numpy() if is_numpy else out
+
+
+# Each joint's counterpart on the other side of the body (left_* <-> right_*; the spine maps to itself).
+MIRRORED_JOINTS: tuple[int, ...] = tuple(
+    JOINT_NAMES.index(n.replace("left_", "@").replace("right_", "left_").replace("@", "right_")) for n in JOINT_NAMES)
+_BODY_MIRROR = np.diag([1.0, -1.0, 1.0])  # reflection of the body frame's y (left) axis
+
+
+def mirrored_motion(root_pos: np.ndarray, local_rot: np.ndarray, offsets: np.ndarray):
+    """The same motion done by the other side of the body: ``(root_pos, local_rot, offsets)`` reflected in
+    the vertical plane through the first frame's pelvis along its heading, left and right joints swapped.
+
+    Its FK is the reflection of the original's joints, joint for joint with the sides swapped: with
+    the world reflection W and the body frame's M (y -> -y), a joint's global rotation becomes
+    W G M, so every local rotation below the root is M L M and the offsets are M times their
+    counterpart's. Returns arrays of the input shapes ((T, 3), (T, 22, 3, 3), (24, 3)).
+    """
+    root_pos, local_rot = np.asarray(root_pos, np.float64), np.asarray(local_rot, np.float64)
+    forward = local_rot[0, 0, :2, 0]  # the pelvis' x (forward) axis at the first frame, on the floor
+    yaw = float(np.arctan2(forward[1], forward[0]))
+    c, s = np.cos(yaw), np.sin(yaw)
+    heading = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+    world = heading @ _BODY_MIRROR @ heading.T  # reflection in the vertical plane along the heading
+    pivot = np.array([root_pos[0, 0], root_pos[0, 1], 0.0])
+    rotated = list(MIRRORED_JOINTS[:NUM_ROTATED_JOINTS])
+    mirrored = _BODY_MIRROR @ local_rot[:, rotated] @ _BODY_MIRROR
+    mirrored[:, 0] = world @ local_rot[:, 0] @ _BODY_MIRROR
+    new_root = pivot + (root_pos - pivot) @ world.T
+    new_offsets = np.asarray(offsets, np.float64)[list(MIRRORED_JOINTS)] @ _BODY_MIRROR
+    return new_root, mirrored, new_offsets

@@ -72,7 +72,8 @@ def main() -> None:
               f"waits {finishing['object_waits_frames']}")
     retrieved = result.sequence.metadata.get("retrieval", {})
     if "library_index" in retrieved:
-        print("chosen candidate's " + _motion_line(library, int(retrieved["library_index"])))
+        mirrored = " (mirrored: the text names the other side)" if retrieved.get("retrieval_mirrored") else ""
+        print("chosen candidate's " + _motion_line(library, int(retrieved["library_index"])) + mirrored)
 
 
 if __name__ == "__main__":

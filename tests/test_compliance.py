@@ -151,3 +151,33 @@ def test_quarter_turn_floor_is_what_guessing_one_of_the_equivalent_sides_scores(
     gt = np.stack([np.eye(3), group[[np.allclose(g, np.diag([-1.0, -1, 1])) for g in group].index(True)]])
     guess = np.eye(3)[None].repeat(2, 0)  # always the first side: right half the time
     assert object_rotation_error(guess, gt) == pytest.approx(quarter_turn_floor(group), abs=1e-9)
+
+
+def test_the_side_a_text_names_is_read_from_its_words():
+    from genhoi_core.text.sides import named_side
+
+    assert named_side("Drag the bin beside you with your right hand, bearing left.", "hand") == "right"
+    assert named_side("With one hand (left), pick the box up and set it down to your right.", "hand") == "left"
+    assert named_side("carry it right-handed", "hand") == "right"
+    assert named_side("Pick it up and place it to your left.", "hand") is None  # a direction, not a hand
+    assert named_side("move it from the left hand to the right hand", "hand") is None  # both: none
+    assert named_side("kick it with your LEFT foot", "foot") == "left"
+    assert named_side("kick it with your left foot", "hand") is None
+    with pytest.raises(GenHOIError, match="limb must be one of"):
+        named_side("left knee", "knee")
+
+
+def test_a_one_hand_rule_fails_the_other_hand_than_the_text_names(ground_truth):
+    """carry_one_hand / drag_one_hand / pick_place / kick: done with the side the text names passes; the
+    same sequence with the text naming the other side fails, and names both sides in its reason."""
+    for name, limb in (("carry_one_hand", "hand"), ("drag_one_hand", "hand"), ("pick_place", "hand"),
+                       ("kick", "foot")):
+        seq = ground_truth[name]
+        own = next(s for s in ("left", "right") if f"{s} {limb}" in seq.text)
+        other = {"left": "right", "right": "left"}[own]
+        assert get_type(name).compliance(seq).passed, name
+        swapped = _replace(seq, text=seq.text.replace(f"{own} {limb}", f"{other} {limb}"))
+        check = get_type(name).compliance(swapped)
+        assert not check.passed and f"the text names the {other}" in check.reason, (name, check.reason)
+        unnamed = _replace(seq, text=f"Do it with one {limb}.")
+        assert get_type(name).compliance(unnamed).passed, name

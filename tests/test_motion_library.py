@@ -141,3 +141,43 @@ def test_a_kick_keeps_its_foot_and_contact_frames(library, sequences, tmp_path):
     np.savez(tmp_path / "bad.npz", **arrays)
     with pytest.raises(FileFormatError, match="foot_contacts"):
         MotionLibrary.load(tmp_path / "bad.npz")
+
+
+def test_a_motion_done_with_the_other_hand_is_mirrored(tmp_path):
+    """A one-hand carry whose own texts name one hand, asked for with the other: the retrieved motion is
+    its mirror image (the other hand reaches); asked for with its own hand or none, it is the motion as
+    stored. A kick asked for with the other foot is mirrored and kicks with that foot."""
+    carry = next(s for s in (generate_sequence(seed, interaction="carry_one_hand", split="seen")
+                             for seed in range(10)) if "left hand" in s.text)
+    kick = generate_sequence(5, interaction="kick", split="seen")
+    library = MotionLibrary.from_sequences([carry, kick], _HashEncoder())
+    assert library.hand_side(0) == "left" and library.hand_side(1) is None
+    query = _HashEncoder().encode(["carry it"])[0]
+    [own] = library.retrieve(query, num_frames=120, interaction="carry_one_hand", hand="left")
+    [plain] = library.retrieve(query, num_frames=120, interaction="carry_one_hand")
+    [other] = library.retrieve(query, num_frames=120, interaction="carry_one_hand", hand="right")
+    np.testing.assert_allclose(own.joints, carry.joints, atol=1e-5)
+    np.testing.assert_allclose(plain.joints, carry.joints, atol=1e-5)
+    assert not own.metadata["retrieval_mirrored"] and other.metadata["retrieval_mirrored"]
+    lowest = lambda seq, hand: float(np.asarray(seq.joints)[:, hand, 2].min())  # noqa: E731
+    assert lowest(other, 23) == pytest.approx(lowest(carry, 22), abs=1e-5)  # the right hand reaches as low
+    assert lowest(other, 22) == pytest.approx(lowest(carry, 23), abs=1e-5)
+    foot = kick.metadata["foot_contact_interval"][0]
+    kick_query = _HashEncoder().encode(["kick it"])[0]
+    [kicked] = library.retrieve(kick_query, num_frames=120, interaction="kick", foot=("right", "left")[foot])
+    assert kicked.metadata["retrieval_mirrored"] and kicked.metadata["library_foot_contact"][0] == 1 - foot
+
+
+def test_a_motion_done_with_the_asked_hand_is_taken_before_a_mirrored_one():
+    """With carries of both hands in the library, a text naming the right hand gets the right-hand one,
+    unmirrored, however the rest ranks: a mirror would also turn the rest round (a turn to the left
+    becomes one to the right)."""
+    carries = [generate_sequence(seed, interaction="carry_one_hand", split="seen") for seed in range(10)]
+    left = next(s for s in carries if "left hand" in s.text)
+    right = next(s for s in carries if "right hand" in s.text)
+    library = MotionLibrary.from_sequences([left, right], _HashEncoder())
+    for asked, expected in (("left", left), ("right", right)):
+        [motion] = library.retrieve(_HashEncoder().encode([left.text])[0], num_frames=120,
+                                    interaction="carry_one_hand", hand=asked)
+        assert not motion.metadata["retrieval_mirrored"]
+        np.testing.assert_allclose(motion.joints, expected.joints, atol=1e-5)

@@ -65,3 +65,30 @@ def test_body_shape_scales_bones():
 def test_fk_rejects_wrong_joint_count():
     with pytest.raises(SkeletonError, match=r"\(22, 3, 3\)"):
         skeleton.forward_kinematics(np.zeros(3), np.tile(np.eye(3), (21, 1, 1)))
+
+
+def test_a_mirrored_motion_is_the_reflection_with_sides_swapped():
+    """The reflection in the vertical plane along the first frame's heading, left and right joints swapped:
+    the first pelvis position and heading stay, a left-arm reach becomes a right-arm reach, and mirroring
+    twice gives the motion back."""
+    from genhoi_core import rotations
+    from genhoi_core.data.generator import generate_sequence
+
+    seq = generate_sequence(4, interaction="carry_one_hand", split="seen")
+    local = rotations.rot6d_to_matrix(np.asarray(seq.local_rot6d, np.float64))
+    root, rot, offsets = skeleton.mirrored_motion(seq.root_pos, local, seq.rest_offsets)
+    joints, _ = skeleton.forward_kinematics(root, rot, offsets)
+    assert joints.shape == (seq.num_frames, 24, 3) and rot.shape == local.shape
+    np.testing.assert_allclose(np.linalg.det(rot), 1.0, atol=1e-9)  # rotations, not reflections
+    np.testing.assert_allclose(root[0], seq.root_pos[0], atol=1e-9)
+    np.testing.assert_allclose(rot[0, 0, :, 0], local[0, 0, :, 0], atol=1e-9)  # same heading
+    yaw = np.arctan2(local[0, 0, 1, 0], local[0, 0, 0, 0])
+    left = np.array([-np.sin(yaw), np.cos(yaw), 0.0])  # the first frame's left, on the floor
+    side = (np.asarray(seq.joints) - seq.root_pos[0] * [1, 1, 0]) @ left
+    side_mirrored = (joints - seq.root_pos[0] * [1, 1, 0]) @ left
+    swap = list(skeleton.MIRRORED_JOINTS)
+    np.testing.assert_allclose(side_mirrored, -side[:, swap], atol=1e-6)  # the stored joints are float32
+    np.testing.assert_allclose(joints[..., 2], np.asarray(seq.joints)[:, swap, 2], atol=1e-6)
+    again = skeleton.forward_kinematics(*skeleton.mirrored_motion(root, rot, offsets))[0]
+    np.testing.assert_allclose(again, seq.joints, atol=1e-6)
+    assert skeleton.MIRRORED_JOINTS[skeleton.LEFT_HAND] == skeleton.RIGHT_HAND

@@ -565,3 +565,27 @@ def test_a_gap_in_the_label_with_the_object_in_the_air_is_not_a_release():
     assert phase["mode"] == "hands" and phase["stop"] == out.num_frames
     assert out.metadata["finishing"]["unreachable_phases_dropped"] == []
     assert text_compliance(out, interaction="carry_one_hand").passed and check_plausibility(out).plausible
+
+
+def test_a_one_hand_phase_labelled_with_both_hands_is_held_by_the_asked_hand(ground_truth):
+    """ContactDM labels both hands in a one-hand carry (as it does on objects unlike its training ones):
+    finishing holds the object with the hand the text names, and the other hand's label is cleared; with
+    no hand named, a one-hand type keeps the hand labelled longer. A two-hand type keeps both."""
+    from genhoi_core.metrics.compliance import text_compliance
+
+    truth = generate_sequence(0, interaction="carry_one_hand", split="seen")
+    hand = ("left", "right").index(next(s for s in ("left", "right") if f"{s} hand" in truth.text))
+    both = truth.contacts.copy()
+    both[:, 1 - hand] = np.where(np.arange(truth.num_frames) % 3 == 0, 0.0, both[:, hand])  # labelled less often
+    out = finish(dataclasses.replace(truth, contacts=both), interaction="carry_one_hand")
+    (phase,) = out.metadata["finishing"]["phases"]
+    assert phase["hands"] == [hand]
+    assert out.contacts[:, 1 - hand].max() == 0.0 and out.contacts[:, hand].max() == 1.0
+    assert text_compliance(out, interaction="carry_one_hand").passed
+    unnamed = finish(dataclasses.replace(truth, contacts=both, text="Carry it in one hand."),
+                     interaction="carry_one_hand")
+    assert [p["hands"] for p in unnamed.metadata["finishing"]["phases"]] == [[hand]]
+    two = ground_truth.contacts.copy()
+    assert [p.hands for p in contact_phases(two, FinishingConfig())] == [(0, 1)]
+    assert [p["hands"] for p in finish(ground_truth, interaction="lift_carry").metadata["finishing"]["phases"]] \
+        == [[0, 1]]

@@ -20,6 +20,7 @@ import numpy as np
 
 from genhoi_core import skeleton
 from genhoi_core.errors import GenHOIError
+from genhoi_core.text.sides import SIDES, named_side
 
 __all__ = ["ComplianceCheck", "TextClassifier", "all_of", "text_compliance"]
 
@@ -215,12 +216,53 @@ def ends_raised(min_m: float) -> Rule:
     return rule
 
 
+def _hands_touching(seq) -> np.ndarray:
+    """(2,) bool: the left / right hand joint comes within HAND_REACH_M of the surface at some frame."""
+    return (surface_distance(seq, _HAND_JOINTS) < HAND_REACH_M).any(axis=0)
+
+
+def _named_hand_check(text: str, touching: np.ndarray) -> ComplianceCheck:
+    side = named_side(text, "hand")
+    if side is None:
+        return ComplianceCheck(True, "no hand named")
+    named = SIDES.index(side)
+    used = ", ".join(s for s, t in zip(SIDES, touching) if t) or "none"
+    return ComplianceCheck(bool(touching[named] and not touching[1 - named]),
+                           f"hand touching: {used} (the text names the {side})")
+
+
 def one_hand() -> Rule:
-    """Exactly one hand touches the object at some frame, and the other never does."""
+    """Exactly one hand touches the object at some frame, and the other never does; it is the hand the
+    text names, when it names one (:func:`~genhoi_core.text.sides.named_side`)."""
     def rule(seq):
-        touching = (surface_distance(seq, _HAND_JOINTS) < HAND_REACH_M).any(axis=0)
-        ok = int(touching.sum()) == 1
-        return ComplianceCheck(ok, f"hands touching: {int(touching.sum())} (one)")
+        touching = _hands_touching(seq)
+        named = _named_hand_check(seq.text, touching)
+        return ComplianceCheck(int(touching.sum()) == 1 and named.passed,
+                               f"hands touching: {int(touching.sum())} (one); {named.reason}")
+    return rule
+
+
+def named_hand() -> Rule:
+    """The hand the text names touches the object and the other never does; passes a text that names none."""
+    def rule(seq):
+        return _named_hand_check(seq.text, _hands_touching(seq))
+    return rule
+
+
+def named_foot() -> Rule:
+    """The foot the text names reaches the object, and no later than the other; passes a text that names none."""
+    def rule(seq):
+        side = named_side(seq.text, "foot")
+        if side is None:
+            return ComplianceCheck(True, "no foot named")
+        near = surface_distance(seq, _FOOT_JOINTS) < FOOT_REACH_M  # (T, 4): left/right ankle, left/right toe
+        first = [int(np.argmax(near[:, [k, k + 2]].any(axis=1))) if near[:, [k, k + 2]].any() else None
+                 for k in range(2)]
+        named = SIDES.index(side)
+        other = first[1 - named]
+        ok = first[named] is not None and (other is None or first[named] <= other)
+        reached = ", ".join(f"{s} at frame {f}" for s, f in zip(SIDES, first) if f is not None) or "no foot"
+        return ComplianceCheck(ok, f"foot reaching first: {reached} (the text names the {side})")
     return rule
 
 

@@ -53,6 +53,7 @@ from genhoi_core.geometry.grid_sdf import GridSDF, grid_sdf_of
 from genhoi_core.geometry.rest_pose import RestGeometry, rest_geometry
 from genhoi_core.sequence import HOISequence
 from genhoi_core.stages import foot_drive
+from genhoi_core.text.sides import SIDES, named_side
 
 LABEL_THRESHOLD = 0.5  # a contact probability above this is a contact
 _HANDS = (skeleton.LEFT_HAND, skeleton.RIGHT_HAND)
@@ -562,6 +563,7 @@ def finish(seq: HOISequence, mesh=None, *, config: FinishingConfig | None = None
     drive = foot_drive.FootDrive.of(foot_contact, seq.num_frames)
     if drive is not None and kick_motion is not None:
         seq = foot_drive.with_kicking_leg(seq, kick_motion, drive)
+    seq = _held_by_the_asked_hand(seq, kind)
     dropped, modes, waits = [], {}, {}
     reached_wait, settled = {}, set()  # phase start -> the longest wait its grasp was reached with; waits kept
     for _ in range(_MAX_REFINISH):
@@ -591,6 +593,20 @@ def finish(seq: HOISequence, mesh=None, *, config: FinishingConfig | None = None
     if any(p["mode"] == "kick" for p in finished.metadata["finishing"]["phases"]):
         finished = _kicked_by_physics(finished, mesh, rigid=rigid_kick)
     return finished
+
+
+def _held_by_the_asked_hand(seq: HOISequence, kind) -> HOISequence:
+    """``seq`` with its hand contact labels on one hand where the text asks for one: the hand it names
+    ("with your left hand", :func:`~genhoi_core.text.sides.named_side`), or in a one-hand type
+    (``InteractionType.one_hand``) the hand ContactDM labels longer. That hand takes the labels of both."""
+    side = named_side(seq.text, "hand")
+    labels = np.asarray(seq.contacts, np.float64)[:, :2]
+    if side is None and (kind is None or not kind.one_hand):
+        return seq
+    hand = SIDES.index(side) if side is not None else int(np.argmax((labels > LABEL_THRESHOLD).sum(axis=0)))
+    contacts = np.asarray(seq.contacts, np.float64).copy()
+    contacts[:, hand], contacts[:, 1 - hand] = labels.max(axis=1), 0.0
+    return dataclasses.replace(seq, contacts=contacts)
 
 
 def _kicked_by_physics(seq: HOISequence, mesh, *, rigid: bool) -> HOISequence:

@@ -56,6 +56,9 @@ class InteractionType:
     # m; the text lifts the object at least this high (its lowest point above the floor): a held phase of
     # the finishing stage raises it that far where ContactDM's path stays lower. 0: no lift asked.
     lift_min_m: float = 0.0
+    # One hand holds the object (a one-hand carry or drag): the finishing stage gives a phase that ContactDM
+    # labels with both hands to one of them, the one the text names or else the one labelled longer.
+    one_hand: bool = False
 
     def prototype_texts(self) -> list[str]:
         """The type's paraphrase set: every text of every prototype, with GENERIC_NOUNS."""

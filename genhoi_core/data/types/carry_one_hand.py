@@ -102,6 +102,7 @@ def supports(obj) -> bool:
 
 TYPE = InteractionType(
     name="carry_one_hand", summary=__doc__.split(": ", 1)[1], script=script, texts=texts, supports=supports,
+    one_hand=True,
     compliance=C.all_of(C.lifted(), C.carried(), C.one_hand()),
     lift_min_m=C.LIFT_ASKED_M,
     prototypes=({"hand": "left", "turn": 0.0}, {"hand": "right", "turn": 0.8, "put_down": True},

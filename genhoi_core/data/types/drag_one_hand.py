@@ -70,6 +70,7 @@ def supports(obj) -> bool:
 
 TYPE = InteractionType(
     name="drag_one_hand", summary=__doc__.split(": ", 1)[1], script=script, texts=texts, supports=supports,
+    one_hand=True,
     compliance=C.all_of(C.slid_on_floor(C.CARRY_MIN_M), C.one_hand()), stays_on_floor=True,
     prototypes=({"hand": "left", "turn": 0.0}, {"hand": "right", "turn": 0.0}, {"hand": "right", "turn": -0.4},
                 {"hand": "left", "turn": 0.4}),

@@ -100,7 +100,7 @@ def supports(obj) -> bool:
 
 TYPE = InteractionType(
     name="kick", summary=__doc__.split(": ", 1)[1], script=script, texts=texts, supports=supports,
-    compliance=C.all_of(C.foot_reaches_then_moves(), C.stays_on_floor()),
+    compliance=C.all_of(C.foot_reaches_then_moves(), C.stays_on_floor(), C.named_foot()),
     prototypes=({"foot": "left"}, {"foot": "right"}), physics_checked=True, stays_on_floor=True,
     moved_by_hands=False,
     phrases=("Kick the {o}.", "Kick the {o} away.", "Boot the {o} across the floor.",
