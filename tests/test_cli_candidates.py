@@ -28,7 +28,13 @@ def test_summary_lists_every_candidate_and_the_chosen_ones_report(tmp_path, caps
     assert summary["finishing"] is True
     sequence = HOISequence.load_npz(out / "sequence.npz")
     assert len(sequence.metadata["candidates"]) == 3 and sequence.metadata["finishing"]["phases"] is not None
-    assert "candidates plausible" in capsys.readouterr().out
+    printed = capsys.readouterr().out
+    assert "candidates plausible" in printed
+    rule = chosen["text_compliance"]  # the text's rule is printed too: plausible is not "did what was asked"
+    assert rule["interaction"] == "lift_put_down"
+    followed = sum(c["text_compliance"]["passed"] for c in candidates)
+    assert (f"text rule (lift_put_down): {'followed' if rule['passed'] else 'NOT followed'} "
+            f"({followed} of 3 candidates follow it)\n  - {rule['reason']}") in printed
 
 
 def test_candidates_out_of_range_is_one_line_error(tmp_path, capsys):

@@ -234,5 +234,11 @@ def _print_summary(summary: dict) -> None:
         print(f"MuJoCo plausibility: {report['verdict']} ({passed} of {len(candidates)} candidates plausible)")
         for reason in report.get("reasons", []):
             print(f"  - {reason}")
+    chosen = next((c for c in candidates if c.get("chosen") and "text_compliance" in c), None)
+    if chosen:  # plausible is not enough: did the object do what the text asks?
+        rule = chosen["text_compliance"]
+        followed = sum(c.get("text_compliance", {}).get("passed", False) for c in candidates)
+        print(f"text rule ({rule['interaction']}): {'followed' if rule['passed'] else 'NOT followed'} "
+              f"({followed} of {len(candidates)} candidates follow it)\n  - {rule['reason']}")
     for name, path in summary["files"].items():
         print(f"{name:10s} {path}")
