@@ -589,3 +589,25 @@ def test_a_one_hand_phase_labelled_with_both_hands_is_held_by_the_asked_hand(gro
     assert [p.hands for p in contact_phases(two, FinishingConfig())] == [(0, 1)]
     assert [p["hands"] for p in finish(ground_truth, interaction="lift_carry").metadata["finishing"]["phases"]] \
         == [[0, 1]]
+
+
+def test_a_pick_and_place_is_set_down_at_least_the_asked_distance_away():
+    """ContactDM's path puts the object down 5 cm from where it was taken (the rule asks 10; halfway to the
+    hands' path, finishing alone would set it down 11 cm away): finishing sets it down 15 cm away
+    (PLACE_ASKED_M), along that path's own displacement, and the result passes the rule. A type that
+    does not place the object elsewhere (lift and put down) keeps the shorter displacement."""
+    from genhoi_core.metrics.compliance import PLACE_ASKED_M, text_compliance
+
+    truth = generate_sequence(2, interaction="pick_place", split="seen")
+    start, end = truth.object_pos[0, :2], truth.object_pos[-1, :2]
+    shrink = 0.05 / np.linalg.norm(end - start)
+    short = truth.object_pos.copy()
+    short[:, :2] = start + (truth.object_pos[:, :2] - start) * shrink
+    seq = dataclasses.replace(truth, object_pos=short)
+    out = finish(seq, interaction="pick_place")
+    moved = out.object_pos[-1, :2] - out.object_pos[0, :2]
+    assert np.linalg.norm(moved) == pytest.approx(PLACE_ASKED_M, abs=0.01)
+    assert np.dot(moved, end - start) > 0.0  # the way ContactDM's path went
+    assert text_compliance(out, interaction="pick_place").passed
+    kept = finish(seq, interaction="lift_put_down")
+    assert np.linalg.norm(kept.object_pos[-1, :2] - kept.object_pos[0, :2]) < PLACE_ASKED_M - 0.02

@@ -29,6 +29,7 @@ LIFT_ASKED_M = LIFT_MIN_M + 0.03  # m; the lift finishing gives a held object wh
 PUSH_MIN_M = 0.2  # m; "push"/"pull"/"drag": the object travels at least this on the floor
 CARRY_MIN_M = 0.3  # m; "carry": the lifted object travels at least this horizontally
 PLACE_MIN_M = 0.1  # m; "pick and place": the object ends at least this far from its start
+PLACE_ASKED_M = PLACE_MIN_M + 0.05  # m; where finishing sets down an object the text places elsewhere (at least)
 TURN_MIN_DEG = 30.0  # deg; "rotate": the object's yaw changes at least this
 TIP_MIN_DEG = 45.0  # deg; "tip over": the face on the floor changes by at least this (a box's faces: 90)
 ON_FLOOR_M = 0.03  # m; an object whose lowest point is below this is on the floor

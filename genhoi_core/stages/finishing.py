@@ -655,6 +655,7 @@ def _finish_once(seq: HOISequence, mesh, config: FinishingConfig, modes: dict[in
     stays_on_floor = kind is not None and kind.stays_on_floor
     feet_may_move_it = kind is None or not kind.moved_by_hands
     lift_asked = 0.0 if kind is None or stays_on_floor else kind.lift_min_m
+    place_asked = 0.0 if kind is None else kind.place_min_m
     T = seq.num_frames
     offsets = np.asarray(seq.rest_offsets, np.float64)
     limbs = M.Limbs.from_offsets(offsets)
@@ -763,6 +764,8 @@ def _finish_once(seq: HOISequence, mesh, config: FinishingConfig, modes: dict[in
             if raise_to > 0.0:  # the text asks for a lift: at least that high, between the pick-up and put-down
                 z = np.maximum(z, upright_z + raise_to * _lift_envelope(e - s, put_down=e < T))
             follow[:, 2] = np.maximum(z, upright_z)
+            if raise_to > 0.0 and place_asked > 0.0 and e < T:
+                follow[:, :2] = _placed_at_least(follow[:, :2], place_asked, heading[e - 1])
         else:
             follow[:, 2] = upright_z
         if waits.get(s):
@@ -939,6 +942,19 @@ def _set_down_stop(raised: np.ndarray, stop: int, limit: int) -> int | None:
     if down.size:
         return stop + int(down[0])
     return limit if limit == len(raised) else None
+
+
+def _placed_at_least(path_xy: np.ndarray, distance: float, heading: float) -> np.ndarray:
+    """(n, 2) ``path_xy`` (m) set down at least ``distance`` from its start: where it ends nearer, the
+    shortfall is added along its own displacement (ahead of the body, ``heading``, where it has none),
+    ramped in over the phase so that the object leaves the grasp where it was taken."""
+    shift = path_xy[-1] - path_xy[0]
+    moved = float(np.linalg.norm(shift))
+    if moved >= distance:
+        return path_xy
+    direction = shift / moved if moved > 1e-3 else np.array([np.cos(heading), np.sin(heading)])
+    ramp = M.smoothstep(np.linspace(0.0, 1.0, len(path_xy)))
+    return path_xy + ramp[:, None] * (distance - moved) * direction
 
 
 def _phase_lifts(phase: ContactPhase, net_path: np.ndarray, lift_asked: float, stays_on_floor: bool,

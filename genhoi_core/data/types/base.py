@@ -16,6 +16,9 @@ new type is one module under ``genhoi_core/data/types/`` plus one line in
 * ``moved_by_hands``: a hand moves the object (not a foot, as in a kick);
 * ``lift_min_m``: how high the text lifts the object (pick up, carry, lift): the finishing stage
   raises a held object at least this far;
+* ``place_min_m``: how far the text moves the object it puts down elsewhere (pick and place): the
+  finishing stage sets a held, lifted object down at least this far from where it took it;
+* ``one_hand``: one hand holds the object (the finishing stage gives it the labels of both);
 * ``physics_checked``: the generator replays each sequence of the type in MuJoCo
   (:func:`genhoi_core.simulation.check_plausibility`) and tries the next attempt
   when the check fails;
@@ -59,6 +62,10 @@ class InteractionType:
     # One hand holds the object (a one-hand carry or drag): the finishing stage gives a phase that ContactDM
     # labels with both hands to one of them, the one the text names or else the one labelled longer.
     one_hand: bool = False
+    # m; the text puts the object down elsewhere, at least this far from where it was taken (pick and place):
+    # a held phase of the finishing stage that lifts it and sets it down moves it that far where ContactDM's
+    # path puts it down nearer. 0: not asked.
+    place_min_m: float = 0.0
 
     def prototype_texts(self) -> list[str]:
         """The type's paraphrase set: every text of every prototype, with GENERIC_NOUNS."""
