@@ -311,3 +311,29 @@ def test_sdf_sign_matches_trimesh_contains(params):
     tm = trimesh.Trimesh(vertices, faces, process=False)
     values = signed_distance(points, vertices, faces).numpy()
     assert np.array_equal(values < 0, tm.contains(points))
+
+
+def test_a_grid_with_convex_pieces_reads_their_inside_as_inside():
+    """An L-shaped mesh (two boxes) and one convex piece around all of it (its hull): a point in the
+    notch of the L is outside the mesh, 5 cm above it, and 7 cm inside the piece (below its slanted
+    face), so the grid with the piece reads it inside; a point inside the mesh keeps the deeper of the
+    two, and one outside the piece keeps the mesh's distance."""
+    from genhoi_core.geometry.grid_sdf import GridSDF
+    from genhoi_core.geometry.mesh import ObjectMesh
+    from genhoi_core.simulation.model import _hull_planes
+
+    lower = trimesh.creation.box(extents=(0.4, 0.2, 0.1))
+    lower.apply_translation((0.0, 0.0, 0.05))
+    upright = trimesh.creation.box(extents=(0.1, 0.2, 0.4))
+    upright.apply_translation((-0.15, 0.0, 0.2))
+    union = trimesh.util.concatenate([lower, upright])
+    mesh = ObjectMesh(vertices=union.vertices, faces=union.faces, name="L")
+    grid = GridSDF.of_mesh(mesh)
+    planes = [_hull_planes(np.asarray(union.convex_hull.vertices))]
+    with_piece = grid.with_convex_pieces(planes)
+    notch, inside, outside = np.array([[0.05, 0.0, 0.15]]), np.array([[0.0, 0.0, 0.05]]), np.array([[0.4, 0.0, 0.05]])
+    assert grid(notch)[0] == pytest.approx(0.05, abs=0.01)
+    assert with_piece(notch)[0] == pytest.approx(-0.1 / np.sqrt(2.0), abs=0.01)
+    assert with_piece(inside)[0] == pytest.approx(min(grid(inside)[0], -0.05), abs=0.01)
+    assert with_piece(outside)[0] == grid(outside)[0] > 0.1
+    assert grid.with_convex_pieces([]) is grid

@@ -41,6 +41,24 @@ class GridSDF:
         values = np.asarray(mesh.signed_distance(grid), np.float64).reshape(*counts)
         return cls(origin=lo, spacing=spacing, values=values)
 
+    def with_convex_pieces(self, planes) -> "GridSDF":
+        """This grid, negative also inside any of the convex pieces (per piece an (F, 4) array of outward
+        face planes ``n . x + d``, unit n, <= 0 inside): there it reads the deeper of the two depths.
+
+        A physics check that collides with convex pieces sees a hand between a stool's legs (inside the
+        piece around them, outside the mesh) as penetrating; a grid with the pieces in it sees the same.
+        Outside every piece the mesh's distance stays as it is.
+        """
+        if not len(planes):
+            return self
+        shape = self.values.shape
+        axes = [self.origin[i] + self.spacing * np.arange(shape[i]) for i in range(3)]
+        grid = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
+        # Per piece the largest face-plane distance: exact inside a convex piece, a lower bound outside.
+        piece = np.min([(grid @ p[:, :3].T + p[:, 3]).max(axis=1) for p in planes], axis=0).reshape(shape)
+        values = np.where(piece < 0.0, np.minimum(self.values, piece), self.values)
+        return GridSDF(origin=self.origin, spacing=self.spacing, values=values)
+
     def __call__(self, points: np.ndarray) -> np.ndarray:
         """Signed distances of (..., 3) object-frame points (m)."""
         from scipy.ndimage import map_coordinates

@@ -211,8 +211,12 @@ def mesh_geometry(mesh) -> MeshGeometry:
     """The :class:`MeshGeometry` of ``mesh`` (an ObjectMesh), cached by its sha256.
 
     A new mesh costs 0.1-2 s here (the sampled SDF, the stable rest pose, the triangle tree);
-    the pipeline calls this in the background while stages 1-2 run.
+    the pipeline calls this in the background while stages 1-2 run. The SDF counts the inside of the
+    MuJoCo check's convex pieces as inside (:meth:`GridSDF.with_convex_pieces`): the arms are kept out
+    of what the check collides with, not only out of the mesh.
     """
+    from genhoi_core.simulation import model as sim_model
+
     key = mesh.sha256
     with _mesh_lock:
         cached = _mesh_cache.get(key)
@@ -221,7 +225,8 @@ def mesh_geometry(mesh) -> MeshGeometry:
             return cached
     tmesh = mesh.to_trimesh()
     tmesh.nearest.on_surface(np.zeros((1, 3)))  # builds the triangle tree now, not inside a candidate
-    cached = MeshGeometry(rest=rest_geometry(mesh), tmesh=tmesh, sdf=grid_sdf_of(mesh))
+    sdf = grid_sdf_of(mesh).with_convex_pieces(sim_model.object_physics(mesh).planes)
+    cached = MeshGeometry(rest=rest_geometry(mesh), tmesh=tmesh, sdf=sdf)
     with _mesh_lock:
         _mesh_cache[key] = cached
         while len(_mesh_cache) > _MESH_CACHE_SIZE:
