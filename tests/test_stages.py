@@ -611,3 +611,42 @@ def test_a_pick_and_place_is_set_down_at_least_the_asked_distance_away():
     assert text_compliance(out, interaction="pick_place").passed
     kept = finish(seq, interaction="lift_put_down")
     assert np.linalg.norm(kept.object_pos[-1, :2] - kept.object_pos[0, :2]) < PLACE_ASKED_M - 0.02
+
+
+def test_a_hand_not_holding_the_object_is_moved_out_of_it(ground_truth):
+    """A box whose face is 1 cm behind the left hand joint of a walking body in frames 30-60, no grasp:
+    the hand is pushed out along the box's normal until its capsule clears the surface (the check would
+    see it inside, and a light object pushed), and the frames away from the box keep the motion."""
+    import trimesh
+
+    from genhoi_core import body
+    from genhoi_core.data import motion as M
+    from genhoi_core.geometry.mesh import ObjectMesh
+    from genhoi_core.stages import finishing as F
+
+    box = trimesh.creation.box(extents=(0.16, 0.16, 0.16))
+    mesh = ObjectMesh(vertices=box.vertices, faces=box.faces, name="box16")
+    sdf = F.mesh_geometry(mesh).sdf
+    seq = ground_truth
+    offsets = np.asarray(seq.rest_offsets, np.float64)
+    local = rotations.rot6d_to_matrix(np.asarray(seq.local_rot6d, np.float64))
+    root = np.asarray(seq.root_pos, np.float64)
+    joints, global_rot = F._pose(root, local, offsets)
+    T = seq.num_frames
+    obj_pos = np.full((T, 3), 50.0)  # far away, except around the left hand in frames 30-60
+    obj_pos[30:61] = joints[30:61, skeleton.LEFT_HAND] + [0.07, 0.0, 0.0]
+    obj_rot = np.tile(np.eye(3), (T, 1, 1))
+    hand_target, hand_rot = joints[:, list(F._HANDS)].copy(), global_rot[:, list(F._WRISTS)].copy()
+    weight = np.zeros((T, 2))
+    limbs = M.Limbs.from_offsets(offsets)
+    F._keep_reaching_hands_out(sdf, limbs, joints, global_rot, root, offsets, hand_target, hand_rot, weight,
+                               obj_pos, obj_rot)
+    assert weight[30:61, 0].min() == 1.0 and weight[:20, 0].max() == 0.0 and weight[:, 1].max() == 0.0
+    _, posed, arm_rot = F.solve_arms(limbs, joints, global_rot, root, hand_target, hand_rot, weight)
+    hand_part = F._ARM_PARTS[0][2]
+    axes = F._capsule_axes(posed, arm_rot, offsets)[:, hand_part]
+    gap = sdf(axes - obj_pos[:, None]).min(axis=1) - body.capsule_radii()[hand_part]
+    before = sdf(F._capsule_axes(joints, global_rot, offsets)[:, hand_part] - obj_pos[:, None]).min(axis=1)
+    assert (before[30:61] - body.capsule_radii()[hand_part]).max() < 0.0  # inside the box before
+    assert gap[30:61].min() > 0.0  # outside it after (the push, 5 mm, less the grid's interpolation)
+    np.testing.assert_allclose(posed[:20], joints[:20], atol=1e-9)

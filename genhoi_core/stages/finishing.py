@@ -10,7 +10,8 @@ This stage turns the plan into one rigid-body story that every consumer gets:
    with the sequence's rest offsets (bone lengths constant by construction);
    the body is lifted where a foot would sink into the floor.
 2. **Contact phases** come from the hand contact labels (hysteresis-free:
-   threshold, then gaps closed and blips removed).
+   threshold, then gaps closed and blips removed), on one hand where the text
+   names one or its type is held in one hand.
 3. **Rest between contacts.** Outside the phases the object stands still on the
    floor in a stable pose (the mesh's own upright pose if it is stable, else the
    most probable stable pose of its convex hull), lowest point at z = 0.
@@ -77,6 +78,7 @@ _MIN_ELBOW_SWIVEL = 0.02  # m; an elbow this far off the shoulder-wrist line kee
 _ARM_DEPTH_OK = 0.01  # m; a grasp whose arm capsules go no deeper than this into the object is kept as it is
 _MIN_HEAD_ABOVE_PELVIS = 0.02  # m; the head joint is kept at least this far above the pelvis joint
 _HAND_FLOOR_CLEARANCE = 0.05  # m; a hand joint not on the object is kept at least this high (the hand capsule)
+_HAND_OBJECT_CLEARANCE = 0.005  # m; a hand not (yet) holding the object keeps its capsule this far outside it
 _SET_DOWN_HEIGHT = 0.05  # m; a hand-carried object this close to its resting height is set down, not dropped
 _MAX_CARRY_SHIFT = 0.05  # m; a carried object moves at most this far to where its hand holds it
 _CLEAR_ITERATIONS = 4  # steps that move an object placed at the hands out of their way
@@ -363,6 +365,41 @@ def _body_depth(sdf: GridSDF, joints, global_rot, offsets, obj_pos, obj_rot, han
     for k, parts in enumerate(_ARM_PARTS):  # a holding arm follows its grasp, moving the body cannot clear it
         depth[:, list(parts)] = np.where(hand_weight[:, k, None] > 0, -1.0, depth[:, list(parts)])
     return depth.max(axis=1)
+
+
+def _keep_reaching_hands_out(sdf: GridSDF, limbs, joints, global_rot, root, offsets, hand_target, hand_rot,
+                             weight, obj_pos, obj_rot) -> None:
+    """A hand that does not hold the object yet (reaching for it, ``weight`` < 1) or at all is moved out of
+    it, in place: ``hand_target``/``hand_rot``/``weight`` (T, 2) take the pose the arms would have, pushed
+    along the object's outward normal until the hand capsule is ``_HAND_OBJECT_CLEARANCE`` outside.
+
+    The retrieved motion reaches for an object of its own size: for a taller one its hand passes through
+    the object on the way to the grasp (a motion made for a 0.28 m ball reaching into a 0.56 m stool,
+    which the check then sees pushed 11 cm before the grasp). The push is a smooth envelope over 9 frames,
+    so the hand leaves and rejoins its own path without a jump.
+    """
+    radii = body.capsule_radii()
+    pushed = np.zeros(weight.shape, bool)  # frames whose target this function set (their weight is now 1)
+    for _ in range(_CLEARANCE_ITERATIONS):  # another capsule point may be the deepest after a push
+        _, posed, arm_rot = solve_arms(limbs, joints, global_rot, root, hand_target, hand_rot, weight)
+        axes = _capsule_axes(posed, arm_rot, offsets)
+        for k, parts in enumerate(_ARM_PARTS):
+            hand_part = parts[2]
+            local = np.einsum("tji,tsj->tsi", obj_rot, axes[:, hand_part] - obj_pos[:, None])  # (T, S, 3)
+            gap = sdf(local) - radii[hand_part]
+            point = local[np.arange(len(local)), np.argmin(gap, axis=1)]  # (T, 3) deepest, object frame
+            free = (weight[:, k] < 1.0) | pushed[:, k]
+            push = _smooth_max(np.where(free, np.maximum(0.0, _HAND_OBJECT_CLEARANCE - gap.min(axis=1)), 0.0), 9)
+            moved = (push > 0.0) & free
+            if not moved.any():
+                continue
+            step = 0.5 * sdf.spacing  # central differences of the grid: its outward normal at that point
+            normal = np.stack([sdf(point + step * e) - sdf(point - step * e) for e in np.eye(3)], axis=-1)
+            normal = np.einsum("tij,tj->ti", obj_rot, M.normalize(normal + np.array([0.0, 0.0, 1e-9])))
+            hand_target[moved, k] = posed[moved, _HANDS[k]] + push[moved, None] * normal[moved]
+            hand_rot[moved, k] = arm_rot[moved, _WRISTS[k]]
+            weight[moved, k] = 1.0
+            pushed[moved, k] = True
 
 
 def _running_median(values: np.ndarray, window: int = _PATH_MEDIAN_FRAMES) -> np.ndarray:
@@ -858,6 +895,8 @@ def _finish_once(seq: HOISequence, mesh, config: FinishingConfig, modes: dict[in
 
     # 4. Arms onto the grasps; the body steps back wherever it would be inside the object.
     obj_rot = np.einsum("tij,jk->tik", _rz(obj_yaw), rest.tilt)
+    _keep_reaching_hands_out(sdf, limbs, joints, global_rot, root, offsets, hand_target, hand_rot, weight,
+                             obj_pos, obj_rot)
     own_rot = local_rot
     for _ in range(_CLEARANCE_ITERATIONS):
         joints, global_rot = _pose(root, own_rot, offsets)
