@@ -22,7 +22,7 @@ import numpy as np
 import torch
 
 from genhoi_core import rotations, skeleton
-from genhoi_core.errors import FileFormatError
+from genhoi_core.errors import FileFormatError, GenHOIError
 from genhoi_core.fileio import atomic_open
 from genhoi_core.sequence import HOISequence, check_fps
 from genhoi_core.text.sides import SIDES, named_side
@@ -204,6 +204,9 @@ class MotionLibrary:
         motion done with the other side is mirrored (:meth:`needs_mirror`). Mirroring is the fallback
         because it also turns the rest of the motion round: a put-down to the right becomes one to the left.
         """
+        for name, side in (("hand", hand), ("foot", foot)):
+            if side is not None and side not in SIDES:
+                raise GenHOIError(f"{name} must be one of {SIDES} or None, got {side!r}")
         ranked = self.ranked(text_emb, interaction=interaction, size=size)
         ranked = [r for r in ranked if not self.needs_mirror(r[0], hand=hand, foot=foot)] or ranked
         if by_height and size is not None and self.object_sizes is not None and count > 1:

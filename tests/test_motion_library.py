@@ -5,7 +5,7 @@ import pytest
 import torch
 
 from genhoi_core.data.generator import generate_sequence
-from genhoi_core.errors import FileFormatError
+from genhoi_core.errors import FileFormatError, GenHOIError
 from genhoi_core.motion_library import MotionLibrary, object_size
 
 
@@ -166,6 +166,8 @@ def test_a_motion_done_with_the_other_hand_is_mirrored(tmp_path):
     kick_query = _HashEncoder().encode(["kick it"])[0]
     [kicked] = library.retrieve(kick_query, num_frames=120, interaction="kick", foot=("right", "left")[foot])
     assert kicked.metadata["retrieval_mirrored"] and kicked.metadata["library_foot_contact"][0] == 1 - foot
+    with pytest.raises(GenHOIError, match="hand must be one of"):
+        library.retrieve(query, num_frames=120, hand="up")
 
 
 def test_a_motion_done_with_the_asked_hand_is_taken_before_a_mirrored_one():
