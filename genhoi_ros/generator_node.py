@@ -199,6 +199,11 @@ class GeneratorNode(Node):
                                                               frame_id=msg.header.frame_id, stamp=msg.header.stamp)
                                    for c in checked]
         reply.chosen_candidate = next((k for k, c in enumerate(checked) if c.chosen), 0)
+        rules = [c.compliance for c in checked if c.compliance is not None]
+        if checked and len(rules) == len(checked):  # the text's rule, candidate for candidate
+            reply.text_interaction = rules[0].interaction
+            reply.candidate_follows_text = [bool(r.passed) for r in rules]
+            reply.candidate_text_rule_reasons = [r.reason for r in rules]
         return reply
 
     # -- topic interface -------------------------------------------------------

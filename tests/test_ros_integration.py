@@ -420,3 +420,7 @@ def test_candidates_reach_the_pipeline_and_every_report_comes_back(graph, pipeli
     chosen = result.candidate_reports[result.chosen_candidate]
     assert all(r.verdict in ("plausible", "implausible") for r in result.candidate_reports)
     assert chosen.request_id == result.trajectory.request_id
+    # the text's rule comes back too, candidate for candidate: plausible is not "did what was asked"
+    assert result.text_interaction == pipeline.text_interaction(_goal(_box()).text)
+    assert len(result.candidate_follows_text) == len(result.candidate_text_rule_reasons) == 2
+    assert all(reason for reason in result.candidate_text_rule_reasons)
