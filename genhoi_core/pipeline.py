@@ -373,7 +373,7 @@ class GenHOIPipeline:
             # of about this size, alternating with those of its height where hands move it (one motion per
             # candidate, so best-of-N chooses among different motions). Its size as it rests on the floor,
             # where finishing puts it: the library's objects stand upright, so theirs is their canonical one.
-            # A motion done with the other hand or foot than the text names is mirrored.
+            # Motions done with the hand or foot the text names come first (mirrored only where none is).
             return self.motion_library.retrieve(
                 text_emb[0].cpu(), num_frames=num_frames, count=count,
                 interaction=interaction, by_height=_moved_by_hands(interaction),

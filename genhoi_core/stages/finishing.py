@@ -383,6 +383,7 @@ def _keep_reaching_hands_out(sdf: GridSDF, limbs, joints, global_rot, root, offs
     for _ in range(_CLEARANCE_ITERATIONS):  # another capsule point may be the deepest after a push
         _, posed, arm_rot = solve_arms(limbs, joints, global_rot, root, hand_target, hand_rot, weight)
         axes = _capsule_axes(posed, arm_rot, offsets)
+        any_moved = False
         for k, parts in enumerate(_ARM_PARTS):
             hand_part = parts[2]
             local = np.einsum("tji,tsj->tsi", obj_rot, axes[:, hand_part] - obj_pos[:, None])  # (T, S, 3)
@@ -400,6 +401,9 @@ def _keep_reaching_hands_out(sdf: GridSDF, limbs, joints, global_rot, root, offs
             hand_rot[moved, k] = arm_rot[moved, _WRISTS[k]]
             weight[moved, k] = 1.0
             pushed[moved, k] = True
+            any_moved = True
+        if not any_moved:  # every hand clear: the usual case costs one arm solve
+            break
 
 
 def _running_median(values: np.ndarray, window: int = _PATH_MEDIAN_FRAMES) -> np.ndarray:
@@ -642,9 +646,9 @@ def _held_by_the_asked_hand(seq: HOISequence, kind) -> HOISequence:
     ("with your left hand", :func:`~genhoi_core.text.sides.named_side`), or in a one-hand type
     (``InteractionType.one_hand``) the hand ContactDM labels longer. That hand takes the labels of both."""
     side = named_side(seq.text, "hand")
-    labels = np.asarray(seq.contacts, np.float64)[:, :2]
     if side is None and (kind is None or not kind.one_hand):
         return seq
+    labels = np.asarray(seq.contacts, np.float64)[:, :2]
     hand = SIDES.index(side) if side is not None else int(np.argmax((labels > LABEL_THRESHOLD).sum(axis=0)))
     contacts = np.asarray(seq.contacts, np.float64).copy()
     contacts[:, hand], contacts[:, 1 - hand] = labels.max(axis=1), 0.0

@@ -74,7 +74,8 @@ def texts(o, o2, params) -> list[str]:
 
 TYPE = InteractionType(
     name="pick_place", summary=__doc__.split(": ", 1)[1], script=script, texts=texts,
-    supports=base_affordance("pick_place"), compliance=C.all_of(C.lifted(), C.ends_on_floor(), C.displaced(), C.named_hand()),
+    supports=base_affordance("pick_place"),
+    compliance=C.all_of(C.lifted(), C.ends_on_floor(), C.displaced(), C.named_hand()),
     lift_min_m=C.LIFT_ASKED_M, place_min_m=C.PLACE_ASKED_M,
     prototypes=({"hand": "left", "direction": "left"}, {"hand": "right", "direction": "forward"}),
     phrases=(
