@@ -71,6 +71,32 @@ class MotionLibrary:
                    object_sizes=np.stack(sizes) if all(x is not None for x in sizes) else None,
                    foot_contacts=np.array(feet, np.int64).reshape(len(sequences), 3))
 
+    def extended(self, other: "MotionLibrary") -> "MotionLibrary":
+        """This library with ``other``'s motions (and their texts) after its own: a type added to the
+        generator gets its motions without the others' being rebuilt (their indices stay)."""
+        same = (self.encoder == other.encoder and self.fps == other.fps
+                and self.root_pos.shape[1] == other.root_pos.shape[1]
+                and (self.interactions is None) == (other.interactions is None))
+        if not same:
+            raise GenHOIError(f"cannot extend a library ({self.encoder}, {self.fps} fps, {self.root_pos.shape[1]} "
+                              f"frames) with another ({other.encoder}, {other.fps} fps, {other.root_pos.shape[1]} "
+                              f"frames), or a typed library with an untyped one")
+
+        def feet(library):
+            rows = library.foot_contacts
+            return np.array([_NO_FOOT_CONTACT] * len(library), np.int64) if rows is None else rows
+
+        typed = self.interactions is not None
+        return MotionLibrary(
+            root_pos=np.concatenate([self.root_pos, other.root_pos]),
+            local_rot6d=np.concatenate([self.local_rot6d, other.local_rot6d]),
+            rest_offsets=np.concatenate([self.rest_offsets, other.rest_offsets]), texts=self.texts + other.texts,
+            text_motion=np.concatenate([self.text_motion, other.text_motion + len(self)]),
+            embeddings=np.concatenate([self.embeddings, other.embeddings]), encoder=self.encoder, fps=self.fps,
+            interactions=np.concatenate([self.interactions, other.interactions]) if typed else None,
+            object_sizes=np.concatenate([self.object_sizes, other.object_sizes]) if typed else None,
+            foot_contacts=np.concatenate([feet(self), feet(other)]))
+
     def save(self, path: str | os.PathLike) -> None:
         with atomic_open(path) as stream:
             self._write(stream)

@@ -433,20 +433,24 @@ def _moved_by_hands(interaction: str | None) -> bool:
 
 
 def _failed_kicks_refinished(results, raw, motions, mesh, rule, interaction: str | None = None):
-    """``results`` where each kicked candidate that fails the check is finished again, first with the
-    check's own soft contacts for the kicked object (rigid ones can send a rolling object elsewhere),
-    then without the kick (the object stays where it stands, as for any motion): physics comes before
-    the text, and a foot can wedge an object against the floor (a cone) or pass over it (a disk)
-    where the retrieved kick met a box. The best version is kept (:func:`verify.rank`). ``interaction``:
-    the type the text asks for, as finishing takes it."""
+    """``results`` where each candidate whose object MuJoCo moves (a kick, or a tip after the hands let go)
+    and that fails the check is finished again, first with the check's own soft contacts for that object
+    (rigid ones can send a rolling object elsewhere), then, for a kick, without it (the object stays
+    where it stands, as for any motion): physics comes before the text, and a foot can wedge an object
+    against the floor (a cone) or pass over it (a disk) where the retrieved kick met a box. The best
+    version is kept (:func:`verify.rank`). ``interaction``: the type the text asks for, as finishing
+    takes it."""
     out = []
     for result, seq, motion in zip(results, raw, motions):
         foot_contact = motion.metadata.get("library_foot_contact")
-        retries = ({"foot_contact": foot_contact, "kick_motion": motion, "rigid_kick": False,
-                    "interaction": interaction}, {"interaction": interaction})
+        retries = [{"foot_contact": foot_contact, "kick_motion": motion, "rigid_contacts": False,
+                    "interaction": interaction}]
+        if foot_contact is not None:
+            retries.append({"interaction": interaction})
         for options in retries:
             phases = result.sequence.metadata.get("finishing", {}).get("phases", [])
-            if result.report is None or result.report.plausible or not any(p["mode"] == "kick" for p in phases):
+            if result.report is None or result.report.plausible or not any(p["mode"] in ("kick", "tip")
+                                                                           for p in phases):
                 break
             [again] = verify.verify_candidates([stage3.finish(seq, mesh, **options)], mesh=mesh, compliance=rule)
             again.index = result.index

@@ -1,7 +1,14 @@
-"""Build the shipped motion library (motion source (b)) from a built dataset.
+"""Build the shipped motion library (motion source (b)) from a built dataset, or extend one.
 
 .venv/bin/python scripts/build_motion_library.py --data DIR --num 400 \
     --out genhoi_core/weights/motion_library.npz
+
+A type the dataset does not hold (one kept out of random draws, ``InteractionType.in_training``)
+is added to an existing library with motions the generator makes for it by name, on the seen
+split's objects; the library's other motions stay as they are:
+
+.venv/bin/python scripts/build_motion_library.py --base genhoi_core/weights/motion_library.npz \
+    --add-type tip_over --add-count 40 --out genhoi_core/weights/motion_library.npz
 
 A kick's foot and contact frames are in the dataset's index since 2026-12-20. For
 data built before, they are taken from the generator again (the record's seed and
@@ -20,6 +27,8 @@ from genhoi_core.motion_library import MotionLibrary
 from genhoi_core.text import make_text_encoder
 
 _SAME_MOTION_M = 1e-4  # m; a regenerated root path this close to the stored one is the same motion
+_ADD_SPLIT = "seen"  # the split whose objects the added motions are made for (the training objects)
+_MAX_SEED_TRIES = 4  # seeds tried per wanted motion before giving up (some seeds realise no attempt)
 
 
 def _with_foot_contact(seq):
@@ -37,15 +46,46 @@ def _with_foot_contact(seq):
     return seq
 
 
+def _generated(kind: str, count: int, seed: int) -> list:
+    """``count`` sequences of type ``kind`` on the seen split's objects, seeds from ``seed`` on.
+
+    A seed whose type no attempt realises is skipped.
+    """
+    from genhoi_core.data.generator import generate_sequence
+
+    out = []
+    for s in range(seed, seed + _MAX_SEED_TRIES * count):
+        try:
+            out.append(generate_sequence(s, interaction=kind, split=_ADD_SPLIT))
+        except GenHOIError:
+            continue
+        if len(out) == count:
+            return out
+    raise GenHOIError(f"only {len(out)} of {count} {kind} sequences in {_MAX_SEED_TRIES * count} seeds from {seed}")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--data", required=True, help="dataset directory (genhoi data build)")
-    parser.add_argument("--num", type=int, default=120, help="motions to keep (the first NUM sequences)")
+    parser.add_argument("--data", help="dataset directory (genhoi data build)")
+    parser.add_argument("--num", type=int, default=120, help="motions to keep (the first NUM sequences of --data)")
+    parser.add_argument("--base", help="an existing library to extend (instead of --data)")
+    parser.add_argument("--add-type", help="interaction type whose generated motions are added")
+    parser.add_argument("--add-count", type=int, default=40, help="motions of --add-type to add")
+    parser.add_argument("--add-seed", type=int, default=0, help="first generator seed of the added motions")
     parser.add_argument("--out", required=True, help="output .npz")
     args = parser.parse_args()
-    store = HOIStore(args.data)
-    sequences = [_with_foot_contact(store.sequence(i)) for i in range(min(args.num, len(store)))]
-    library = MotionLibrary.from_sequences(sequences, make_text_encoder("minilm"))
+    if (args.data is None) == (args.base is None):
+        parser.error("give exactly one of --data and --base")
+    encoder = make_text_encoder("minilm")
+    if args.data is not None:
+        store = HOIStore(args.data)
+        sequences = [_with_foot_contact(store.sequence(i)) for i in range(min(args.num, len(store)))]
+        library = MotionLibrary.from_sequences(sequences, encoder)
+    else:
+        library = MotionLibrary.load(args.base)
+    if args.add_type is not None:
+        added = _generated(args.add_type, args.add_count, args.add_seed)
+        library = library.extended(MotionLibrary.from_sequences(added, encoder))
     library.save(args.out)
     kicks = int((library.foot_contacts[:, 0] >= 0).sum())
     print(f"{len(library)} motions ({kicks} kicks with their foot), {len(library.texts)} texts -> {args.out}")

@@ -52,7 +52,7 @@ def main() -> None:
             continue
         foot, c0, c1 = contact
         depth = {rigid: check_plausibility(finish(raw, mesh, foot_contact=contact, kick_motion=motion,
-                                                  rigid_kick=rigid), mesh=mesh).max_penetration_cm
+                                                  rigid_contacts=rigid), mesh=mesh).max_penetration_cm
                  for rigid in (True, False)}
         print(f"candidate {candidate.index}: foot {('left', 'right')[foot]}, frames {c0}-{c1}; foot travel "
               f"{_travel_cm(motion, foot, c0, c1):.1f} cm retrieved, {_travel_cm(raw, foot, c0, c1):.1f} raw, "

@@ -57,3 +57,24 @@ def test_run_reports_every_result_and_summarises_per_set(heldout):
     assert summary["plausible_and_follows_text"] <= min(summary["plausible"], summary["follows_text"])
     text = plaus.markdown(report, command="genhoi eval plausibility --out x")
     assert "| heldout | 2 |" in text and "best of 2" in text
+
+
+def test_one_type_alone_every_heldout_object_and_generated_split_sequences(heldout):
+    """`--interaction tip_over`: the built splits hold no tip_over (random draws leave it out), so its split
+    items are made for it by the generator on that split's objects; every held-out object gets its prompt."""
+    from genhoi_core.data.objects import split_object_names
+    from genhoi_core.errors import GenHOIError
+    from genhoi_core.evaluation.heldout import EXTRA_PROMPTS
+    from genhoi_core.evaluation.tables import TEST_SPLITS
+
+    directory = heldout[0].obj.path.parent
+    items = plaus.heldout_plausibility_items(directory, interaction="tip_over", seed=5)
+    assert len(items) == 16 and {it.kind for it in items} == {"tip_over"}
+    assert items[0].text == EXTRA_PROMPTS["tip_over"].format(noun=heldout[0].obj.noun) and items[3].seed == 8
+    with pytest.raises(GenHOIError, match="no held-out prompt for 'place_at_height'"):
+        heldout_items(directory, interaction="place_at_height")
+    unseen = next(s for s in TEST_SPLITS if s.name == "unseen")
+    (item,) = plaus.generated_items("unseen", unseen, "tip_over", 1, seed=3)
+    assert item.kind == "tip_over" and item.seed == 3 and item.set_name == "unseen"
+    assert item.object_name in split_object_names("unseen")
+    assert "over" in item.text.lower() and item.mesh.num_vertices > 0

@@ -8,7 +8,7 @@ import trimesh
 
 from genhoi_core.data.generator import generate_sequence
 from genhoi_core.geometry.mesh import ObjectMesh
-from genhoi_core.metrics.compliance import text_compliance
+from genhoi_core.metrics.compliance import lowest_point, text_compliance
 from genhoi_core.simulation import check_plausibility, check_plausibility_with_trace, simulate_object
 from genhoi_core.stages import foot_drive, verify
 from genhoi_core.stages.finishing import finish
@@ -101,11 +101,14 @@ def test_the_object_path_is_the_checks_own_physics(kick):
     pos, rot = simulate_object(out)
     np.testing.assert_array_equal(pos, trace.sim_object_pos_m)
     np.testing.assert_array_equal(rot, trace.sim_object_rot)
-    rigid, _ = simulate_object(out, rigid_contacts=True)
-    # What finishing wrote (that rollout started from the object at rest; this one from its path's
-    # first-frame velocity, a settling of 0.1 mm).
-    np.testing.assert_allclose(rigid, out.object_pos, atol=1e-3)
+    rigid, rigid_rot = simulate_object(out, rigid_contacts=True)
     assert np.abs(rigid - pos).max() > 1e-4  # soft and rigid contacts differ
+    # What finishing wrote (that rollout started from the object at rest; this one from its path's
+    # first-frame velocity, a settling of 0.1 mm), kept on the floor where the soft floor lets it sink.
+    sink = np.einsum("tij,vj->tvi", rigid_rot, np.asarray(out.object_mesh.vertices))[..., 2].min(axis=1) + rigid[:, 2]
+    rigid[:, 2] -= np.minimum(sink, 0.0)
+    np.testing.assert_allclose(rigid, out.object_pos, atol=1e-3)
+    assert lowest_point(out).min() > -1e-3  # metres
 
 
 def test_a_kick_that_fails_physics_is_finished_without_it(kick):

@@ -183,3 +183,23 @@ def test_a_motion_done_with_the_asked_hand_is_taken_before_a_mirrored_one():
                                     interaction="carry_one_hand", hand=asked)
         assert not motion.metadata["retrieval_mirrored"]
         np.testing.assert_allclose(motion.joints, expected.joints, atol=1e-5)
+
+
+def test_an_extended_library_keeps_its_motions_and_retrieves_the_added_type(library, sequences, tmp_path):
+    """A type random draws leave out (tip_over) is added to the shipped library without rebuilding it."""
+    tip = MotionLibrary.from_sequences([generate_sequence(600, interaction="tip_over", split="seen")], _HashEncoder())
+    extended = library.extended(tip)
+    assert len(extended) == len(library) + 1 and extended.texts[:len(library.texts)] == library.texts
+    np.testing.assert_array_equal(extended.root_pos[:len(library)], library.root_pos)
+    assert set(extended.text_motion[len(library.texts):].tolist()) == {len(library)}
+    assert extended.interactions[-1] == "tip_over" and tuple(extended.foot_contacts[-1]) == (-1, -1, -1)
+    assert tuple(extended.foot_contacts[4]) == tuple(library.foot_contacts[4])  # the kick keeps its foot
+    query = _HashEncoder().encode(["Tip the box over onto its side."])[0]
+    (motion,) = extended.retrieve(query, num_frames=120, interaction="tip_over")
+    assert motion.metadata["library_index"] == len(library)
+    extended.save(tmp_path / "lib.npz")
+    assert len(MotionLibrary.load(tmp_path / "lib.npz")) == len(library) + 1
+    other = MotionLibrary.from_sequences(sequences[:1], _HashEncoder())
+    other.fps = 25.0
+    with pytest.raises(GenHOIError, match="cannot extend"):
+        library.extended(other)

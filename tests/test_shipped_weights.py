@@ -63,8 +63,8 @@ def test_anchornet_beats_the_mean_hand_baseline_on_unseen_objects(pipeline):
 
 def test_motion_library_retrieves_by_text(pipeline):
     library = pipeline.motion_library
-    assert library is not None and len(library) == 400
-    assert set(library.interactions) == set(TRAINING_INTERACTIONS)
+    assert library is not None and len(library) == 440  # 400 of the training data, 40 tip-overs made by name
+    assert set(library.interactions) == set(TRAINING_INTERACTIONS) | {"tip_over"}
     for query, word in (("push the table forward", "push"), ("pick up the ball with your right hand", "pick")):
         index, matched, score = library.nearest(pipeline.text_encoder.encode([query])[0])
         assert word in matched.lower() and score > 0.5
@@ -75,6 +75,15 @@ def test_motion_library_retrieves_by_text(pipeline):
     result = pipeline.generate("drag the chair backwards", DEFAULT_WEIGHTS_DIR.parent / "assets" / "objects" / "box.obj",
                                motion_source="retrieval", seed=0, sampler=SamplerOptions(steps=5))
     assert result.motion_source == "retrieval" and result.sequence.num_frames == 120
+
+
+def test_a_tip_over_text_tips_the_box_over(pipeline):
+    # Before stages/tipping.py no candidate turned the box at all (0 of 4 followed the text).
+    result = pipeline.generate("tip the box over onto its side",
+                               DEFAULT_WEIGHTS_DIR.parent / "assets" / "objects" / "box.obj", seed=2)
+    assert result.report.plausible, result.report.reasons
+    chosen = next(c for c in result.candidates if c.chosen)
+    assert chosen.compliance.interaction == "tip_over" and chosen.compliance.passed, chosen.compliance.reason
 
 
 def test_make_demo_result_is_plausible_and_does_what_the_text_says(pipeline):

@@ -347,7 +347,7 @@ def test_a_type_that_keeps_the_object_on_the_floor_is_never_lifted_by_contactdms
     assert lowest_point(kept).max() < 0.005  # metres
     assert text_compliance(kept, interaction="push").passed
     floor_types = {name for name in INTERACTIONS if get_type(name).stays_on_floor}
-    assert floor_types == {"push", "pull", "rotate", "drag_one_hand", "kick"}
+    assert floor_types == {"push", "pull", "rotate", "drag_one_hand", "kick", "tip_over"}
     assert {name for name in INTERACTIONS if not get_type(name).moved_by_hands} == {"kick"}
 
 
@@ -650,3 +650,33 @@ def test_a_hand_not_holding_the_object_is_moved_out_of_it(ground_truth):
     assert (before[30:61] - body.capsule_radii()[hand_part]).max() < 0.0  # inside the box before
     assert gap[30:61].min() > 0.0  # outside it after (the push, 5 mm, less the grid's interpolation)
     np.testing.assert_allclose(posed[:20], joints[:20], atol=1e-9)
+
+
+def test_a_tip_over_turns_the_held_object_past_balance_and_physics_lays_it_down():
+    """Finishing keeps an object upright, turned about the vertical only: a tip_over text got an object that
+    never left its face. Told the type, the longest held phase turns it over the bottom edge away from the
+    body until it is past balance, the hands let go, and MuJoCo lays it on its side; the hands are on it
+    while they hold it, the check passes it and the text rule holds."""
+    from genhoi_core.metrics.compliance import surface_distance, text_compliance
+
+    truth = generate_sequence(600, interaction="tip_over", split="seen")
+    # The generator's own object path is not what finishing follows: it starts from ContactDM's, here upright.
+    standing = dataclasses.replace(truth, object_pos=np.repeat(truth.object_pos[:1], truth.num_frames, axis=0),
+                                   object_rot=np.repeat(truth.object_rot[:1], truth.num_frames, axis=0))
+    upright = finish(standing)
+    assert not text_compliance(upright, interaction="tip_over").passed
+    out = finish(standing, interaction="tip_over")
+    (phase,) = out.metadata["finishing"]["phases"]
+    assert phase["mode"] == "tip" and phase["hands"] == [0, 1]
+    assert out.metadata["finishing"]["object_path"] == "mujoco, rigid contacts"
+    assert phase["stop"] < truth.metadata["contact_intervals"][0][1]  # let go before the generator's hands do
+    up = out.object_rot[:, 2, :]  # the object-frame direction that points up in the world at frame 0
+    turned = np.degrees(np.arccos(np.clip(np.einsum("ti,i->t", up, up[0]), -1.0, 1.0)))
+    assert turned[:phase["start"]].max() < 1.0 and turned[-1] > 80.0  # degrees: upright, then on its side
+    away = out.object_pos[-1, :2] - out.object_pos[0, :2]
+    toward_object = out.object_pos[0, :2] - out.root_pos[phase["start"], :2]
+    assert away @ toward_object > 0.0  # the top went away from the person
+    gap = surface_distance(out, [skeleton.LEFT_HAND, skeleton.RIGHT_HAND])[phase["start"] + 3:phase["stop"]]
+    assert gap.max() < 0.05  # metres: the hand joints stay on the turning surface (the palm offset is 3 cm)
+    assert text_compliance(out, interaction="tip_over").passed
+    assert check_plausibility(out).plausible

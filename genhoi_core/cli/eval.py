@@ -100,6 +100,10 @@ def add_parser(subparsers) -> None:
     plaus.add_argument("--motion-source", default=None, choices=("prior", "retrieval"),
                        help="where the human motion comes from (default: genhoi generate's default)")
     plaus.add_argument("--seed", type=int, default=0, help="base seed: result i uses seed + i (default 0)")
+    plaus.add_argument("--interaction", default=None, metavar="TYPE",
+                       help="one interaction type only, e.g. tip_over (which random draws, and so the built "
+                            "splits, leave out): each split's --count sequences are made by the generator for "
+                            "TYPE on that split's objects, and every held-out object gets TYPE's prompt")
     plaus.set_defaults(func=_plausibility)
 
 
@@ -267,11 +271,17 @@ def _plausibility(args) -> int:
         from genhoi_core.errors import GenHOIError
 
         raise GenHOIError(f"unknown set(s) {unknown}; valid sets are {', '.join([*splits, 'heldout'])}")
+    if args.interaction is not None:
+        from genhoi_core.data.types import get_type
+
+        get_type(args.interaction)  # an unknown name fails here, with the valid ones
     items = []
     for name in wanted:
         if name == "heldout":
             items += plaus.heldout_plausibility_items(data_dir / "heldout", per_object=args.per_object,
-                                                      seed=args.seed)
+                                                      seed=args.seed, interaction=args.interaction)
+        elif args.interaction is not None:
+            items += plaus.generated_items(name, splits[name], args.interaction, args.count, seed=args.seed)
         else:
             store = HOIStore(ensure_split(data_dir, splits[name], max(args.count, 2)))
             items += plaus.split_items(name, store, args.count, seed=args.seed)

@@ -23,6 +23,8 @@ from pathlib import Path
 
 import numpy as np
 
+from genhoi_core.errors import GenHOIError
+
 EXTENT_RANGE_M = (0.2, 0.8)  # largest extent of a held-out object
 # Prompt per interaction type, ``{noun}`` filled with the object's noun.
 PROMPTS = {
@@ -36,6 +38,11 @@ PROMPTS = {
     "carry_one_hand": "walk off holding the {noun} in just one hand",
     "drag_one_hand": "pull the {noun} along the floor behind you with one hand",
     "kick": "kick the {noun} across the room",
+}
+# Prompts of the types the cycled set above leaves out (kept out of random draws, so of the
+# built splits too): evaluated one type at a time, every held-out object with it (``interaction``).
+EXTRA_PROMPTS = {
+    "tip_over": "push the {noun} over so it falls onto its side",
 }
 _RANDOM_URDFS = (517, 603, 688, 742, 811, 905)  # >= 500: never in the cross-dataset split
 
@@ -111,8 +118,16 @@ def heldout_objects(directory: str | os.PathLike) -> list[HeldOutObject]:
     return objects
 
 
-def heldout_items(directory: str | os.PathLike, *, per_object: int = 3) -> list[HeldOutItem]:
-    """Each object with ``per_object`` interaction types, cycling so every type meets many objects."""
+def heldout_items(directory: str | os.PathLike, *, per_object: int = 3, interaction: str | None = None
+                  ) -> list[HeldOutItem]:
+    """Each object with ``per_object`` interaction types, cycling so every type meets many objects; or,
+    with ``interaction``, each object once with that type's prompt."""
+    prompts = {**PROMPTS, **EXTRA_PROMPTS}
+    if interaction is not None:
+        if interaction not in prompts:
+            raise GenHOIError(f"no held-out prompt for {interaction!r}; valid: {', '.join(prompts)}")
+        return [HeldOutItem(obj=obj, interaction=interaction, text=prompts[interaction].format(noun=obj.noun))
+                for obj in heldout_objects(directory)]
     kinds = list(PROMPTS)
     items = []
     for i, obj in enumerate(heldout_objects(directory)):

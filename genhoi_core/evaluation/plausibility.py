@@ -40,12 +40,39 @@ def split_items(set_name: str, store, count: int, *, seed: int = 0) -> list[Plau
             for i, record in enumerate(store.records[:count])]
 
 
-def heldout_plausibility_items(directory, *, per_object: int = 3, seed: int = 0) -> list[PlausibilityItem]:
+def generated_items(set_name: str, split, interaction: str, count: int, *, seed: int = 0) -> list[PlausibilityItem]:
+    """``count`` (text, object) pairs of one type on the objects of ``split`` (an EvalSplit), made by the
+    generator by name: a type that random draws leave out (so the built splits hold none) is evaluated
+    this way. Sequence i is the i-th of the split's dataset seeds (``sequence_seed``) that realises the
+    type; item i uses seed + i."""
+    from genhoi_core.data.build import sequence_seed
+    from genhoi_core.data.generator import generate_sequence
+    from genhoi_core.errors import GenHOIError
+
+    items, index = [], 0
+    while len(items) < count:
+        if index >= 4 * count:
+            raise GenHOIError(f"the generator realised {len(items)} of {count} {interaction} sequences on the "
+                              f"{split.split} objects in {index} seeds")
+        try:
+            truth = generate_sequence(sequence_seed(split.seed, index, split.split), interaction=interaction,
+                                      split=split.split)
+        except GenHOIError:
+            index += 1
+            continue
+        index += 1
+        items.append(PlausibilityItem(set_name=set_name, object_name=truth.metadata["object_name"], kind=interaction,
+                                      text=truth.metadata["texts"][0], mesh=truth.object_mesh, seed=seed + len(items)))
+    return items
+
+
+def heldout_plausibility_items(directory, *, per_object: int = 3, seed: int = 0,
+                               interaction: str | None = None) -> list[PlausibilityItem]:
     from genhoi_core.evaluation.heldout import heldout_items
 
     return [PlausibilityItem(set_name="heldout", object_name=it.obj.name, kind=it.interaction, text=it.text,
                              mesh=str(it.obj.path), seed=seed + i)
-            for i, it in enumerate(heldout_items(directory, per_object=per_object))]
+            for i, it in enumerate(heldout_items(directory, per_object=per_object, interaction=interaction))]
 
 
 def _reason_kind(reason: str) -> str:

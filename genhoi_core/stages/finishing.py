@@ -31,7 +31,10 @@ This stage turns the plan into one rigid-body story that every consumer gets:
    until the hand sets it down, through gaps in the labels), and one they cannot
    reach at all is dropped (the object stays at rest).
    A retrieved motion that kicks (its foot and frames known, ``foot_contact``)
-   has one phase instead: the foot drives the object (:mod:`.foot_drive`).
+   has one phase instead: the foot drives the object (:mod:`.foot_drive`). A text
+   that tips the object over has one too, its longest held phase: the hands turn
+   it over its far bottom edge until it is past balance and let go (:mod:`.tipping`).
+   A kicked or tipped object is then moved by MuJoCo under the finished body.
 5. **Contact labels** are rewritten to the phases, the only frames where a hand
    is placed on the surface.
 
@@ -53,7 +56,7 @@ from genhoi_core.errors import GenHOIError
 from genhoi_core.geometry.grid_sdf import GridSDF, grid_sdf_of
 from genhoi_core.geometry.rest_pose import RestGeometry, rest_geometry
 from genhoi_core.sequence import HOISequence
-from genhoi_core.stages import foot_drive
+from genhoi_core.stages import foot_drive, tipping
 from genhoi_core.text.sides import SIDES, named_side
 
 LABEL_THRESHOLD = 0.5  # a contact probability above this is a contact
@@ -207,6 +210,7 @@ class MeshGeometry:
     rest: RestGeometry
     tmesh: object  # trimesh.Trimesh, read only; its ray and nearest-point indexes are built once
     sdf: GridSDF
+    com: np.ndarray  # (3,) m, mesh frame: the MuJoCo check's centre of mass of the object
 
 
 def mesh_geometry(mesh) -> MeshGeometry:
@@ -227,8 +231,9 @@ def mesh_geometry(mesh) -> MeshGeometry:
             return cached
     tmesh = mesh.to_trimesh()
     tmesh.nearest.on_surface(np.zeros((1, 3)))  # builds the triangle tree now, not inside a candidate
-    sdf = grid_sdf_of(mesh).with_convex_pieces(sim_model.object_physics(mesh).planes)
-    cached = MeshGeometry(rest=rest_geometry(mesh), tmesh=tmesh, sdf=sdf)
+    physics = sim_model.object_physics(mesh)
+    sdf = grid_sdf_of(mesh).with_convex_pieces(physics.planes)
+    cached = MeshGeometry(rest=rest_geometry(mesh), tmesh=tmesh, sdf=sdf, com=np.asarray(physics.com_m, np.float64))
     with _mesh_lock:
         _mesh_cache[key] = cached
         while len(_mesh_cache) > _MESH_CACHE_SIZE:
@@ -485,7 +490,7 @@ def solve_arms(limbs: M.Limbs, joints: np.ndarray, global_rot: np.ndarray, root:
     return _to_local(G), M.fk_numpy(root, G, o), G
 
 
-def _arm_targets(limbs, joints, s, e, T, hands, grasp_local, normal_local, obj_pos, obj_yaw, tilt, config,
+def _arm_targets(limbs, joints, s, e, T, hands, grasp_local, normal_local, obj_pos, obj_rot, config,
                  grip_local=None):
     """Hand-joint targets, wrist rotations and blend weights of one phase's grasp.
 
@@ -503,8 +508,8 @@ def _arm_targets(limbs, joints, s, e, T, hands, grasp_local, normal_local, obj_p
     w = M.smoothstep(w)
     w[(idx >= s) & (idx < e)] = 1.0
     clamp = np.clip(idx, s, e - 1)
-    rot_c = np.einsum("tij,jk->tik", _rz(obj_yaw[clamp]), tilt)
-    rot_s = _rz(obj_yaw[s]) @ tilt
+    rot_c = obj_rot[clamp]
+    rot_s = obj_rot[s]
     targets, rots = [], []
     for j, k in enumerate(hands):
         g_world = obj_pos[clamp] + rot_c @ grasp_local[j]
@@ -542,7 +547,7 @@ def _flattened_grip(limbs, hands, grip_local: np.ndarray, normal_local: np.ndarr
 
 
 def _arm_fit(sdf, limbs, joints, global_rot, root, local_rot, offsets, hand_target, hand_rot, weight, targets,
-             hands, obj_pos, obj_yaw, tilt, max_reach_error: float) -> tuple[bool, float]:
+             hands, obj_pos, obj_rot, max_reach_error: float) -> tuple[bool, float]:
     """How a phase's arms fit ``targets``: (reachable, deepest arm capsule inside the object in m).
 
     Reachable: the hand joints come within ``max_reach_error`` of their targets in at least four
@@ -557,8 +562,7 @@ def _arm_fit(sdf, limbs, joints, global_rot, root, local_rot, offsets, hand_targ
     reachable = bool(missed[w >= 1].any(axis=1).mean() <= 0.2)
     axes = _capsule_axes(posed, posed_rot, offsets)
     held = np.clip(idx, idx[w >= 1].min(), idx[w >= 1].max())  # the object rests at the phase's ends
-    obj_rot = np.einsum("tij,jk->tik", _rz(obj_yaw[held]), tilt)
-    in_object = np.einsum("tji,tpsj->tpsi", obj_rot, axes - obj_pos[held, None, None])
+    in_object = np.einsum("tji,tpsj->tpsi", obj_rot[held], axes - obj_pos[held, None, None])
     depth = body.capsule_radii()[None, :, None] - sdf(in_object)
     parts = [p for k in hands for p in _ARM_PARTS[k]]
     return reachable, float(depth[:, parts].max())
@@ -571,7 +575,7 @@ def _rz(angle: np.ndarray) -> np.ndarray:
 
 
 def finish(seq: HOISequence, mesh=None, *, config: FinishingConfig | None = None,
-           foot_contact=None, kick_motion: HOISequence | None = None, rigid_kick: bool = True,
+           foot_contact=None, kick_motion: HOISequence | None = None, rigid_contacts: bool = True,
            interaction: str | None = None) -> HOISequence:
     """The finished, contact-consistent version of ``seq`` (see the module docstring).
 
@@ -587,7 +591,7 @@ def finish(seq: HOISequence, mesh=None, *, config: FinishingConfig | None = None
     then placed at that foot and pushed by it, and no hand touches it. ``kick_motion``: the motion
     that kicks (the retrieved one); the kicking leg takes its rotations around the drive
     (:func:`.foot_drive.with_kicking_leg`). The kicked object then moves as MuJoCo moves it under
-    the finished body, with rigid contacts (``rigid_kick``, a real foot does not sink into what it
+    the finished body, with rigid contacts (``rigid_contacts``, a real foot does not sink into what it
     kicks) or with the check's own soft ones (its path is then the check's to the bit, at the cost of
     the foot sinking a few centimetres into a heavy object).
 
@@ -597,7 +601,9 @@ def finish(seq: HOISequence, mesh=None, *, config: FinishingConfig | None = None
     object (``InteractionType.moved_by_hands``, all but a kick), ContactDM moving it near a foot with no
     hand on it is not read as a foot pushing it, and the object rests. A type that lifts it
     (``InteractionType.lift_min_m``: pick up, carry, lift) has each held phase raise it at least that
-    high, where ContactDM's path stays lower (ramped in and out over ``_LIFT_RAMP_FRAMES``).
+    high, where ContactDM's path stays lower (ramped in and out over ``_LIFT_RAMP_FRAMES``). A type that
+    tips it over (``InteractionType.tips_over``) has its longest held phase turn it over a bottom edge
+    until it is past balance, and MuJoCo lays it down (:func:`_tip_over`, like a kick: ``rigid_contacts``).
     """
     from genhoi_core.data.types import get_type
 
@@ -636,8 +642,8 @@ def finish(seq: HOISequence, mesh=None, *, config: FinishingConfig | None = None
         seq = dataclasses.replace(seq, contacts=contacts)
     finished.metadata["finishing"]["unreachable_phases_dropped"] = dropped
     finished.metadata["finishing"]["object_waits_frames"] = {str(start): n for start, n in waits.items() if n}
-    if any(p["mode"] == "kick" for p in finished.metadata["finishing"]["phases"]):
-        finished = _kicked_by_physics(finished, mesh, rigid=rigid_kick)
+    if any(p["mode"] in ("kick", "tip") for p in finished.metadata["finishing"]["phases"]):
+        finished = _moved_by_physics(finished, mesh, rigid=rigid_contacts)
     return finished
 
 
@@ -655,16 +661,21 @@ def _held_by_the_asked_hand(seq: HOISequence, kind) -> HOISequence:
     return dataclasses.replace(seq, contacts=contacts)
 
 
-def _kicked_by_physics(seq: HOISequence, mesh, *, rigid: bool) -> HOISequence:
+def _moved_by_physics(seq: HOISequence, mesh, *, rigid: bool) -> HOISequence:
     """``seq`` with the object where MuJoCo takes it under the finished body (the dynamic check's
     rollout, ``rigid`` contacts or its own): a kicked object slides, rolls or tips as its shape and
-    the foot make it, which no kinematic rule can say (a ball rolls on). Kept as planned when the
-    rollout is unstable."""
+    the foot make it, and a tipped one falls from where the hands let go to where it comes to rest,
+    which no kinematic rule can say (a ball rolls on, a slanted face does not hold what lands on it).
+    Held in the hands, it follows them (the check's grasp welds). Kept as planned when the rollout is
+    unstable."""
     from genhoi_core.simulation import simulate_object
 
     pos, rot = simulate_object(seq, mesh=mesh, rigid_contacts=rigid)
     if not (np.isfinite(pos).all() and np.isfinite(rot).all()):
         return seq
+    # MuJoCo's soft floor lets a landing object sink up to 2 cm for a few frames: what is streamed stays on it.
+    lowest = np.einsum("tij,vj->tvi", rot, np.asarray(mesh.vertices, np.float64))[..., 2].min(axis=1) + pos[:, 2]
+    pos[:, 2] -= np.minimum(lowest, 0.0)
     seq.metadata["finishing"]["object_path"] = "mujoco, rigid contacts" if rigid else "mujoco"
     return dataclasses.replace(seq, object_pos=pos, object_rot=rot)
 
@@ -749,6 +760,8 @@ def _finish_once(seq: HOISequence, mesh, config: FinishingConfig, modes: dict[in
         phase.mode = modes.get(phase.start, "object") if phase.hands else phase.mode
         phase.lifts = _phase_lifts(phase, net_path, lift_asked, stays_on_floor, config)
     phases = _held_until_set_down(phases, hands_now[:, :, 2])
+    if kind is not None and kind.tips_over:
+        phases = _tip_phase(phases)
     cursor = 0
     starts = []  # where each phase finds the object (m)
     for i, phase in enumerate(phases):
@@ -798,6 +811,8 @@ def _finish_once(seq: HOISequence, mesh, config: FinishingConfig, modes: dict[in
                 turn_t = _rz(yaw_t - yaw_t[0])
                 carried = origin[s:e] + np.einsum("tij,j->ti", turn_t, start_pos - origin[s])
                 follow = follow + config.hand_path_weight * (_running_median(carried) - follow)
+        elif phase.mode == "tip":  # it stands where the hands find it until it tips (below)
+            follow, yaw_t = np.repeat(start_pos[None], e - s, axis=0), np.full(e - s, yaw0)
         else:  # rigid with the hands' frame (origin + heading), from the grasp at s
             rel = _rz(-heading[s]) @ (start_pos - origin[s])
             follow = origin[s:e] + np.einsum("tij,j->ti", _rz(heading[s:e]), rel)
@@ -832,6 +847,10 @@ def _finish_once(seq: HOISequence, mesh, config: FinishingConfig, modes: dict[in
     obj_pos[:, 2] = np.maximum(obj_pos[:, 2], upright_z)
     obj_yaw = np.unwrap(obj_yaw)
     obj_yaw = np.where(held, M.gaussian_smooth(obj_yaw, config.path_smoothing_frames), obj_yaw)
+    obj_rot = np.einsum("tij,jk->tik", _rz(obj_yaw), rest.tilt)
+    for phase in phases:
+        if phase.mode == "tip":
+            _tip_over(phase, waits.get(phase.start, 0), obj_pos, obj_rot, root, geometry)
 
     for phase, start_pos in zip(phases, starts):
         if not phase.hands:  # a foot drives it: the feet keep their own motion
@@ -841,7 +860,7 @@ def _finish_once(seq: HOISequence, mesh, config: FinishingConfig, modes: dict[in
         origin = hands_now[:, hands].mean(axis=1)
         # Grasp points fixed in the object frame for the whole phase: of the candidate heights, the one
         # whose arms stay farthest out of the object.
-        obj_rot_s = _rz(obj_yaw[s]) @ rest.tilt
+        obj_rot_s = obj_rot[s]
         if len(hands) == 2:
             lateral_world = _rz(heading[s]) @ np.array([0.0, 1.0, 0.0])
             dirs_world = np.stack([lateral_world, -lateral_world])
@@ -850,11 +869,11 @@ def _finish_once(seq: HOISequence, mesh, config: FinishingConfig, modes: dict[in
         dirs_local = dirs_world @ obj_rot_s  # world -> object frame (R^T d)
         up_local = obj_rot_s.T @ np.array([0.0, 0.0, 1.0])
         grasps = []
-        if phase.mode in ("object", "hands"):
+        if phase.mode in ("object", "hands", "tip"):
             # First where ContactDM put the hands at s (in "hands" mode: where the hand takes the object,
             # which then moves with it), with ContactDM's own wrist rotations (their mean over the phase
             # in the object frame); then the same points with the palm square to the surface.
-            phase_rot = np.einsum("tij,jk->tik", _rz(obj_yaw[s:e]), rest.tilt)
+            phase_rot = obj_rot[s:e]
             nearest = nearest_grasps(tmesh, sdf, (hands_now[s, hands] - obj_pos[s]) @ obj_rot_s)
             wrist_local = np.einsum("tji,thjk->thik", phase_rot, global_rot[s:e][:, [_WRISTS[k] for k in hands]])
             own_grip = rotations.nearest_rotation(wrist_local.mean(axis=0))
@@ -870,11 +889,10 @@ def _finish_once(seq: HOISequence, mesh, config: FinishingConfig, modes: dict[in
         # The first grasp the arms reach that keeps them out of the object; else the reachable (then
         # any) one with the shallowest arms.
         for grasp_local, normal_local, grip_local in grasps:
-            targets = _arm_targets(limbs, joints, s, e, T, hands, grasp_local, normal_local, obj_pos, obj_yaw,
-                                   rest.tilt, config, grip_local)
+            targets = _arm_targets(limbs, joints, s, e, T, hands, grasp_local, normal_local, obj_pos, obj_rot,
+                                   config, grip_local)
             reachable, depth = _arm_fit(sdf, limbs, joints, global_rot, root, local_rot, offsets, hand_target,
-                                        hand_rot, weight, targets, hands, obj_pos, obj_yaw, rest.tilt,
-                                        config.max_reach_error)
+                                        hand_rot, weight, targets, hands, obj_pos, obj_rot, config.max_reach_error)
             rank = (not reachable, depth)  # reachable first, then shallower by more than 0.1 mm
             if best is None or (rank[0], depth + 1e-4) < best[0]:
                 best = (rank, grasp_local, normal_local, targets)
@@ -898,7 +916,6 @@ def _finish_once(seq: HOISequence, mesh, config: FinishingConfig, modes: dict[in
     weight[free] = 1.0
 
     # 4. Arms onto the grasps; the body steps back wherever it would be inside the object.
-    obj_rot = np.einsum("tij,jk->tik", _rz(obj_yaw), rest.tilt)
     _keep_reaching_hands_out(sdf, limbs, joints, global_rot, root, offsets, hand_target, hand_rot, weight,
                              obj_pos, obj_rot)
     own_rot = local_rot
@@ -939,6 +956,38 @@ def _finish_once(seq: HOISequence, mesh, config: FinishingConfig, modes: dict[in
         rest_offsets=offsets, fps=seq.fps, text=seq.text, object_mesh=seq.object_mesh,
         object_mesh_uri=seq.object_mesh_uri, object_mesh_sha256=seq.object_mesh_sha256,
         metadata=metadata), unreachable, late
+
+
+def _tip_phase(phases: list[ContactPhase]) -> list[ContactPhase]:
+    """The one phase that tips the object over (mode "tip"): the longest held one. The others go: once
+    tipped, the object lies where it landed (a later phase of ContactDM's would pick up an upright one)."""
+    held = [p for p in phases if p.hands]
+    if not held:
+        return phases
+    phase = max(held, key=lambda p: p.stop - p.start)
+    phase.mode = "tip"
+    return [phase]
+
+
+def _tip_over(phase: ContactPhase, wait: int, obj_pos: np.ndarray, obj_rot: np.ndarray, root: np.ndarray,
+              geometry: MeshGeometry) -> None:
+    """``obj_pos``/``obj_rot`` (T, 3) / (T, 3, 3) and ``phase``, in place: the hands turn the object over its
+    bottom edge away from the body until it is past balance (:func:`.tipping.tip_plan`, after ``wait``
+    frames of the phase) and let go there (the phase ends); a placeholder fall to its next face follows,
+    which :func:`finish` replaces by MuJoCo's. A phase too short to tip in leaves it standing (its text
+    rule then fails)."""
+    t = phase.start + wait
+    vertices = np.asarray(geometry.tmesh.vertices, np.float64) @ obj_rot[t].T + obj_pos[t]
+    plan = tipping.tip_plan(vertices, obj_rot[t] @ geometry.com + obj_pos[t], obj_pos[t] - root[t])
+    frames = tipping.tip_frames(t, phase.stop, plan.release)
+    if frames is None or plan.release <= 0.0:
+        return
+    t0, t1 = frames
+    p0, r0 = obj_pos[t0].copy(), obj_rot[t0].copy()
+    angles = np.concatenate([tipping.held_turn(t1 - t0 + 1, plan.release),
+                             tipping.falling_turn(len(obj_pos) - t1 - 1, plan.release, plan.landing)])
+    obj_pos[t0:], obj_rot[t0:] = tipping.turned(p0, r0, plan.edge, angles)
+    phase.stop = t1 + 1
 
 
 def _carried_where_held(phases, joints, hand_target, obj_pos, upright_z: float, config) -> np.ndarray:

@@ -16,7 +16,7 @@ and swings back. Two things are lost in stage 2 on such motions, and restored he
   (:func:`kicked_path`, which also plans the push: as far as the capsule
   advances into it, a kinematic pusher on a sliding object). MuJoCo then moves
   it under the finished body, which replaces that plan (a ball rolls on;
-  ``finishing._kicked_by_physics``).
+  ``finishing._moved_by_physics``).
 
 Lengths in metres, frames of the sequence.
 """

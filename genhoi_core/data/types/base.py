@@ -18,6 +18,8 @@ new type is one module under ``genhoi_core/data/types/`` plus one line in
   raises a held object at least this far;
 * ``place_min_m``: how far the text moves the object it puts down elsewhere (pick and place): the
   finishing stage sets a held, lifted object down at least this far from where it took it;
+* ``tips_over``: the hands tip the object over a bottom edge (the finishing stage turns it
+  until it lands on another face);
 * ``one_hand``: one hand holds the object (the finishing stage gives it the labels of both);
 * ``physics_checked``: the generator replays each sequence of the type in MuJoCo
   (:func:`genhoi_core.simulation.check_plausibility`) and tries the next attempt
@@ -66,6 +68,9 @@ class InteractionType:
     # a held phase of the finishing stage that lifts it and sets it down moves it that far where ContactDM's
     # path puts it down nearer. 0: not asked.
     place_min_m: float = 0.0
+    # The text tips the object over onto another face: the finishing stage turns it over its bottom edge
+    # away from the body while the hands hold it (genhoi_core.stages.tipping), until it lands.
+    tips_over: bool = False
 
     def prototype_texts(self) -> list[str]:
         """The type's paraphrase set: every text of every prototype, with GENERIC_NOUNS."""

@@ -69,7 +69,7 @@ def supports(obj) -> bool:
 
 TYPE = InteractionType(
     name="tip_over", summary=__doc__.split(": ", 1)[1], script=script, texts=texts, supports=supports,
-    compliance=C.all_of(C.tipped(), C.ends_on_floor()),
+    compliance=C.all_of(C.tipped(), C.ends_on_floor()), stays_on_floor=True, tips_over=True,
     phrases=("Tip the {o} over.", "Knock the {o} over onto its side.", "Tilt the {o} until it lies down.",
              "Turn the {o} over onto another face.",
              "Knock the {o} over.",

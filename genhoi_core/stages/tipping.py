@@ -1,0 +1,150 @@
+"""Stage 3: an object tipped over one of its bottom edges (the ``tip_over`` type).
+
+The finishing stage otherwise keeps an object in its rest pose turned about the vertical;
+a text that tips it over asks for a turn about a bottom edge instead. The edge is the one
+of the object's footprint (the convex hull of its lowest vertices) that faces away from
+the person, so the top goes away from them; it stays on the floor throughout. The hands
+turn the object until its centre of mass is ``RELEASE_PAST_BALANCE`` past that edge (or
+until it lands on its next face, if that comes first) and let go; gravity takes it the
+rest of the way, which the finishing stage leaves to MuJoCo. So the hands follow it only
+as far as a person's do: past balance, not down to the floor (a 0.4 x 0.6 m box's side
+grasp moves 0.27 m to the balance point, 0.62 m to the floor).
+
+Lengths in metres, angles in radians, times in frames.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from genhoi_core.data import motion as M
+from genhoi_core.data.interactions import min_jerk
+
+_FOOTPRINT_BAND = 0.01  # m; vertices this close above the lowest one form the footprint the object stands on
+LEAD_FRAMES = 3  # frames the hands hold the object before it starts to turn (the generator's 3)
+TAIL_FRAMES = 2  # frames the phase's hands may still hold it after the turn (the generator's 2)
+QUARTER_TURN_FRAMES = 48  # frames; the hands turn an object a quarter turn in this long (the generator: 36-48)
+MIN_TIP_FRAMES = 16  # frames; a held phase with fewer frames to turn in does not tip the object
+_MAX_LANDING_ANGLE = 0.75 * np.pi  # rad; a shape that lands later than this is turned this far
+RELEASE_PAST_BALANCE = np.radians(12.0)  # rad; the hands let go once the centre of mass is this far over the edge
+_FALL_FRAMES = 10  # frames of the placeholder fall (an object falling a quarter turn from balance takes ~0.3 s)
+
+
+@dataclass(frozen=True)
+class PivotEdge:
+    """The bottom edge an object turns about: a point on it at floor level, its outward
+    horizontal normal (the way the top goes) and its direction (the turn's axis)."""
+
+    point: np.ndarray  # (3,) m, world
+    normal: np.ndarray  # (3,) unit, horizontal
+    axis: np.ndarray  # (3,) unit, horizontal: z x normal, so a positive turn takes the top along normal
+
+
+@dataclass(frozen=True)
+class TipPlan:
+    """How an object tips: about ``edge``, the hands turning it ``release`` rad before they let go,
+    landing on its next face at ``landing`` rad."""
+
+    edge: PivotEdge
+    release: float  # rad
+    landing: float  # rad
+
+
+def pivot_edge(vertices: np.ndarray, toward: np.ndarray) -> PivotEdge:
+    """The footprint edge of ``vertices`` ((N, 3) world, m) whose outward normal is nearest the
+    horizontal direction ``toward``: the edge a push along ``toward`` tips the object over."""
+    toward = M.normalize(np.r_[np.asarray(toward, np.float64)[:2], 0.0])
+    low = float(vertices[:, 2].min())
+    foot = vertices[vertices[:, 2] <= low + _FOOTPRINT_BAND, :2]
+    centre = vertices[:, :2].mean(axis=0)
+    hull = _hull_2d(foot)
+    if len(hull) < 3:  # it stands on a point or a line: the edge through its lowest point, square to the push
+        point = foot[np.argmax(foot @ toward[:2])]
+        return PivotEdge(point=np.r_[point, low], normal=toward, axis=np.cross([0.0, 0.0, 1.0], toward))
+    edges = np.roll(hull, -1, axis=0) - hull
+    normals = M.normalize(np.stack([edges[:, 1], -edges[:, 0], np.zeros(len(edges))], axis=1))  # counter-clockwise
+    best = int(np.argmax(normals @ toward))
+    direction = M.normalize(np.r_[edges[best], 0.0])
+    point = hull[best] + ((centre - hull[best]) @ direction[:2]) * direction[:2]  # the edge's point nearest the centre
+    normal = normals[best]
+    return PivotEdge(point=np.r_[point, low], normal=normal, axis=np.cross([0.0, 0.0, 1.0], normal))
+
+
+def landing_angle(vertices: np.ndarray, edge: PivotEdge) -> float:
+    """The turn (rad) about ``edge`` at which another vertex of ``vertices`` (world, m) reaches the
+    floor: the object then lies on its next face."""
+    rel = vertices - edge.point
+    u, w = rel @ edge.normal, rel[:, 2]  # beyond the edge, above the floor
+    raised = w > _FOOTPRINT_BAND
+    if not raised.any():
+        return 0.0
+    return float(min(np.arctan2(w[raised], u[raised]).min(), _MAX_LANDING_ANGLE))
+
+
+def balance_angle(com: np.ndarray, edge: PivotEdge) -> float:
+    """The turn (rad) about ``edge`` that brings the centre of mass ``com`` (world, m) above it."""
+    rel = np.asarray(com, np.float64) - edge.point
+    return float(np.arctan2(-(rel @ edge.normal), rel[2]))
+
+
+def tip_plan(vertices: np.ndarray, com: np.ndarray, toward: np.ndarray) -> TipPlan:
+    """The :class:`TipPlan` of an object with ``vertices`` and centre of mass ``com`` (world, m) pushed
+    over along the horizontal direction ``toward``."""
+    edge = pivot_edge(vertices, toward)
+    landing = landing_angle(vertices, edge)
+    release = min(landing, max(0.0, balance_angle(com, edge)) + RELEASE_PAST_BALANCE)
+    return TipPlan(edge=edge, release=release, landing=landing)
+
+
+def tip_frames(start: int, stop: int, release: float) -> tuple[int, int] | None:
+    """Frames [t0, t1] over which a phase held in ``[start, stop)`` turns the object ``release`` rad
+    (at the hands' pace, ``QUARTER_TURN_FRAMES``), or None when it holds it too briefly."""
+    t0 = start + LEAD_FRAMES
+    duration = max(MIN_TIP_FRAMES, int(round(QUARTER_TURN_FRAMES * release / (np.pi / 2))))
+    t1 = min(stop - 1 - TAIL_FRAMES, t0 + duration)
+    return (t0, t1) if t1 - t0 >= MIN_TIP_FRAMES else None
+
+
+def turned(position: np.ndarray, rotation: np.ndarray, edge: PivotEdge, angles: np.ndarray
+           ) -> tuple[np.ndarray, np.ndarray]:
+    """(positions (n, 3), rotations (n, 3, 3)) of an object at ``position``/``rotation`` turned by each
+    of ``angles`` (rad, (n,)) about ``edge``."""
+    angles = np.asarray(angles, np.float64)
+    turn = M._axis_angle(np.broadcast_to(edge.axis, angles.shape + (3,)), angles)
+    return edge.point + np.einsum("tij,j->ti", turn, position - edge.point), np.einsum("tij,jk->tik", turn, rotation)
+
+
+def held_turn(frames: int, release: float) -> np.ndarray:
+    """(frames,) rad: the hands' turn, min-jerk from 0 to ``release`` (at rest when they let go)."""
+    return release * min_jerk(np.linspace(0.0, 1.0, frames))
+
+
+def falling_turn(frames: int, release: float, landing: float) -> np.ndarray:
+    """(frames,) rad: a placeholder for the fall from ``release`` to ``landing`` after the hands let go,
+    accelerating as under gravity, then lying there; MuJoCo's fall replaces it (see the module doc)."""
+    u = np.clip(np.arange(1, frames + 1) / _FALL_FRAMES, 0.0, 1.0)
+    return release + (landing - release) * u ** 2
+
+
+def _hull_2d(points: np.ndarray) -> np.ndarray:
+    """Counter-clockwise convex hull of (N, 2) points (Andrew's monotone chain); fewer than 3
+    rows when they are collinear."""
+    pts = np.unique(np.round(points, 9), axis=0)  # duplicates out (a vertex shared by faces)
+    if len(pts) < 3:
+        return pts
+
+    def cross(o, a, b):
+        return (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0])
+
+    lower, upper = [], []
+    for p in pts:
+        while len(lower) >= 2 and cross(lower[-2], lower[-1], p) <= 0:
+            lower.pop()
+        lower.append(p)
+    for p in pts[::-1]:
+        while len(upper) >= 2 and cross(upper[-2], upper[-1], p) <= 0:
+            upper.pop()
+        upper.append(p)
+    return np.array(lower[:-1] + upper[:-1])
