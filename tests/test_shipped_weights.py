@@ -77,19 +77,14 @@ def test_motion_library_retrieves_by_text(pipeline):
     assert result.motion_source == "retrieval" and result.sequence.num_frames == 120
 
 
-def test_a_tip_over_text_tips_the_box_over(pipeline):
-    # Before stages/tipping.py no candidate turned the box at all (0 of 4 followed the text).
-    result = pipeline.generate("tip the box over onto its side",
-                               DEFAULT_WEIGHTS_DIR.parent / "assets" / "objects" / "box.obj", seed=2)
-    assert result.report.plausible, result.report.reasons
-    chosen = next(c for c in result.candidates if c.chosen)
-    assert chosen.compliance.interaction == "tip_over" and chosen.compliance.passed, chosen.compliance.reason
-
-
-def test_make_demo_result_is_plausible_and_does_what_the_text_says(pipeline):
+@pytest.mark.parametrize("text, seed, interaction", [
     # make demo: default generate (best of 4, DDIM-50 + guidance, finishing) on the shipped box, seed 0.
-    result = pipeline.generate("lift the box and put it down",
-                               DEFAULT_WEIGHTS_DIR.parent / "assets" / "objects" / "box.obj", seed=0)
+    ("lift the box and put it down", 0, "lift_put_down"),
+    # Before stages/tipping.py no candidate turned the box at all (0 of 4 followed the text).
+    ("tip the box over onto its side", 2, "tip_over"),
+])
+def test_the_shipped_box_result_is_plausible_and_does_what_the_text_says(pipeline, text, seed, interaction):
+    result = pipeline.generate(text, DEFAULT_WEIGHTS_DIR.parent / "assets" / "objects" / "box.obj", seed=seed)
     assert result.report.plausible, result.report.reasons
     chosen = next(c for c in result.candidates if c.chosen)
-    assert chosen.compliance.interaction == "lift_put_down" and chosen.compliance.passed, chosen.compliance.reason
+    assert chosen.compliance.interaction == interaction and chosen.compliance.passed, chosen.compliance.reason

@@ -42,8 +42,13 @@ def test_the_hands_let_go_past_balance_and_the_edge_stays_on_the_floor():
     # the centre of mass, 0.2 m behind the edge and 0.3 m up, is above it after atan(0.2 / 0.3) = 33.7 deg
     assert plan.release == pytest.approx(np.arctan2(0.2, 0.3) + tipping.RELEASE_PAST_BALANCE)
     assert plan.landing == pytest.approx(np.pi / 2)
-    angles = np.concatenate([tipping.held_turn(30, plan.release), tipping.falling_turn(20, plan.release, plan.landing)])
+    gyration_sq = (0.4 ** 2 + 0.6 ** 2) / 12.0  # m^2, a solid box about its y axis through the centre
+    fall = tipping.falling_turn(20, plan, np.array([0.0, 0.0, 0.3]), gyration_sq, 30.0)
+    angles = np.concatenate([tipping.held_turn(30, plan.release), fall])
     assert np.diff(angles).min() >= 0.0 and angles[0] == 0.0 and angles[29] == pytest.approx(plan.release)
+    # let go at rest, it falls faster and faster (gravity) and lands within the 0.4-0.5 s a 0.6 m box takes
+    assert np.diff(fall[:5]).min() > 0.0 and (np.diff(fall[:5], 2) > 0.0).all()
+    assert 10 <= int(np.argmax(fall >= plan.landing)) <= 16 and fall[-1] == pytest.approx(plan.landing)
     positions, rotations = tipping.turned(np.array([0.0, 0.0, 0.3]), np.eye(3), plan.edge, angles)
     assert positions.shape == (50, 3) and rotations.shape == (50, 3, 3)
     world = np.einsum("tij,vj->tvi", rotations, _BOX) + positions[:, None]

@@ -211,6 +211,7 @@ class MeshGeometry:
     tmesh: object  # trimesh.Trimesh, read only; its ray and nearest-point indexes are built once
     sdf: GridSDF
     com: np.ndarray  # (3,) m, mesh frame: the MuJoCo check's centre of mass of the object
+    inertia: np.ndarray  # (3, 3) m^2, mesh frame: its inertia about the centre of mass per kg
 
 
 def mesh_geometry(mesh) -> MeshGeometry:
@@ -233,7 +234,8 @@ def mesh_geometry(mesh) -> MeshGeometry:
     tmesh.nearest.on_surface(np.zeros((1, 3)))  # builds the triangle tree now, not inside a candidate
     physics = sim_model.object_physics(mesh)
     sdf = grid_sdf_of(mesh).with_convex_pieces(physics.planes)
-    cached = MeshGeometry(rest=rest_geometry(mesh), tmesh=tmesh, sdf=sdf, com=np.asarray(physics.com_m, np.float64))
+    cached = MeshGeometry(rest=rest_geometry(mesh), tmesh=tmesh, sdf=sdf, com=np.asarray(physics.com_m, np.float64),
+                          inertia=np.asarray(physics.inertia_kg_m2, np.float64) / max(physics.mass_kg, 1e-9))
     with _mesh_lock:
         _mesh_cache[key] = cached
         while len(_mesh_cache) > _MESH_CACHE_SIZE:
@@ -673,9 +675,11 @@ def _moved_by_physics(seq: HOISequence, mesh, *, rigid: bool) -> HOISequence:
     pos, rot = simulate_object(seq, mesh=mesh, rigid_contacts=rigid)
     if not (np.isfinite(pos).all() and np.isfinite(rot).all()):
         return seq
-    # MuJoCo's soft floor lets a landing object sink up to 2 cm for a few frames: what is streamed stays on it.
+    # MuJoCo's soft floor lets a landing object sink up to 2 cm for a few frames: what is streamed stays on it
+    # where no hand holds it (a held one is where the hands are; lifting it would put them into it).
     lowest = np.einsum("tij,vj->tvi", rot, np.asarray(mesh.vertices, np.float64))[..., 2].min(axis=1) + pos[:, 2]
-    pos[:, 2] -= np.minimum(lowest, 0.0)
+    free = np.asarray(seq.contacts, np.float64)[:, :2].max(axis=1) <= LABEL_THRESHOLD
+    pos[:, 2] -= np.where(free, np.minimum(lowest, 0.0), 0.0)
     seq.metadata["finishing"]["object_path"] = "mujoco, rigid contacts" if rigid else "mujoco"
     return dataclasses.replace(seq, object_pos=pos, object_rot=rot)
 
@@ -850,7 +854,7 @@ def _finish_once(seq: HOISequence, mesh, config: FinishingConfig, modes: dict[in
     obj_rot = np.einsum("tij,jk->tik", _rz(obj_yaw), rest.tilt)
     for phase in phases:
         if phase.mode == "tip":
-            _tip_over(phase, waits.get(phase.start, 0), obj_pos, obj_rot, root, geometry)
+            _tip_over(phase, waits.get(phase.start, 0), obj_pos, obj_rot, root, geometry, seq.fps)
 
     for phase, start_pos in zip(phases, starts):
         if not phase.hands:  # a foot drives it: the feet keep their own motion
@@ -970,11 +974,11 @@ def _tip_phase(phases: list[ContactPhase]) -> list[ContactPhase]:
 
 
 def _tip_over(phase: ContactPhase, wait: int, obj_pos: np.ndarray, obj_rot: np.ndarray, root: np.ndarray,
-              geometry: MeshGeometry) -> None:
+              geometry: MeshGeometry, fps: float) -> None:
     """``obj_pos``/``obj_rot`` (T, 3) / (T, 3, 3) and ``phase``, in place: the hands turn the object over its
     bottom edge away from the body until it is past balance (:func:`.tipping.tip_plan`, after ``wait``
-    frames of the phase) and let go there (the phase ends); a placeholder fall to its next face follows,
-    which :func:`finish` replaces by MuJoCo's. A phase too short to tip in leaves it standing (its text
+    frames of the phase) and let go there (the phase ends); a fall to its next face follows (a rigid body
+    turning about the edge, where the free hands keep out of), which :func:`finish` replaces by MuJoCo's. A phase too short to tip in leaves it standing (its text
     rule then fails)."""
     t = phase.start + wait
     vertices = np.asarray(geometry.tmesh.vertices, np.float64) @ obj_rot[t].T + obj_pos[t]
@@ -984,8 +988,10 @@ def _tip_over(phase: ContactPhase, wait: int, obj_pos: np.ndarray, obj_rot: np.n
         return
     t0, t1 = frames
     p0, r0 = obj_pos[t0].copy(), obj_rot[t0].copy()
-    angles = np.concatenate([tipping.held_turn(t1 - t0 + 1, plan.release),
-                             tipping.falling_turn(len(obj_pos) - t1 - 1, plan.release, plan.landing)])
+    axis = r0.T @ plan.edge.axis  # object frame
+    fall = tipping.falling_turn(len(obj_pos) - t1 - 1, plan, r0 @ geometry.com + p0, float(axis @ geometry.inertia @ axis),
+                                fps)
+    angles = np.concatenate([tipping.held_turn(t1 - t0 + 1, plan.release), fall])
     obj_pos[t0:], obj_rot[t0:] = tipping.turned(p0, r0, plan.edge, angles)
     phase.stop = t1 + 1
 

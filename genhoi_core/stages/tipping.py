@@ -6,7 +6,8 @@ of the object's footprint (the convex hull of its lowest vertices) that faces aw
 the person, so the top goes away from them; it stays on the floor throughout. The hands
 turn the object until its centre of mass is ``RELEASE_PAST_BALANCE`` past that edge (or
 until it lands on its next face, if that comes first) and let go; gravity takes it the
-rest of the way, which the finishing stage leaves to MuJoCo. So the hands follow it only
+rest of the way, which the finishing stage leaves to MuJoCo (its own fall, a rigid body
+turning about the edge, only tells the free hands where to keep out of). So the hands follow it only
 as far as a person's do: past balance, not down to the floor (a 0.4 x 0.6 m box's side
 grasp moves 0.27 m to the balance point, 0.62 m to the floor).
 
@@ -29,7 +30,8 @@ QUARTER_TURN_FRAMES = 48  # frames; the hands turn an object a quarter turn in t
 MIN_TIP_FRAMES = 16  # frames; a held phase with fewer frames to turn in does not tip the object
 _MAX_LANDING_ANGLE = 0.75 * np.pi  # rad; a shape that lands later than this is turned this far
 RELEASE_PAST_BALANCE = np.radians(12.0)  # rad; the hands let go once the centre of mass is this far over the edge
-_FALL_FRAMES = 10  # frames of the placeholder fall (an object falling a quarter turn from balance takes ~0.3 s)
+_GRAVITY = 9.81  # m/s^2
+_FALL_SUBSTEPS = 8  # integration steps per frame of the fall
 
 
 @dataclass(frozen=True)
@@ -121,11 +123,22 @@ def held_turn(frames: int, release: float) -> np.ndarray:
     return release * min_jerk(np.linspace(0.0, 1.0, frames))
 
 
-def falling_turn(frames: int, release: float, landing: float) -> np.ndarray:
-    """(frames,) rad: a placeholder for the fall from ``release`` to ``landing`` after the hands let go,
-    accelerating as under gravity, then lying there; MuJoCo's fall replaces it (see the module doc)."""
-    u = np.clip(np.arange(1, frames + 1) / _FALL_FRAMES, 0.0, 1.0)
-    return release + (landing - release) * u ** 2
+def falling_turn(frames: int, plan: TipPlan, com: np.ndarray, gyration_sq: float, fps: float) -> np.ndarray:
+    """(frames,) rad after the hands let go: the object falls from rest at ``plan.release`` about its edge as
+    a rigid body under gravity (centre of mass ``com``, world m, at the turn's start; ``gyration_sq`` m^2 its
+    radius of gyration squared about the edge's direction through the centre of mass) until it lands,
+    then lies there. MuJoCo's fall replaces it; this one puts the object where the hands must keep out of."""
+    rel = np.asarray(com, np.float64) - plan.edge.point
+    u, w = rel @ plan.edge.normal, rel[2]  # centre of mass beyond the edge, above the floor, before the turn
+    inertia = gyration_sq + u * u + w * w  # per kg, about the edge (parallel axes)
+    theta, omega, dt = plan.release, 0.0, 1.0 / (fps * _FALL_SUBSTEPS)
+    out = np.empty(frames)
+    for t in range(frames):
+        for _ in range(_FALL_SUBSTEPS):
+            omega += _GRAVITY * (u * np.cos(theta) + w * np.sin(theta)) / inertia * dt
+            theta = min(theta + omega * dt, plan.landing)
+        out[t] = theta
+    return out
 
 
 def _hull_2d(points: np.ndarray) -> np.ndarray:
