@@ -680,3 +680,20 @@ def test_a_tip_over_turns_the_held_object_past_balance_and_physics_lays_it_down(
     assert gap.max() < 0.05  # metres: the hand joints stay on the turning surface (the palm offset is 3 cm)
     assert text_compliance(out, interaction="tip_over").passed
     assert check_plausibility(out).plausible
+
+
+def test_a_tip_the_arms_cannot_follow_is_dropped_whole():
+    """The tip phase ends at the release, before its labels do: dropped as unreachable, the rest of its labels
+    went with it only in part, and the 9 frames left became a grasp of an upright object that never tips."""
+    from genhoi_core.geometry.mesh import ObjectMesh
+
+    truth = generate_sequence(600, interaction="tip_over", split="seen")
+    big = truth.object_mesh.to_trimesh()
+    big.apply_scale(1.6)  # a 0.9 m object: the side grasp moves too far for the motion's arms
+    standing = dataclasses.replace(truth, object_pos=np.repeat(truth.object_pos[:1], truth.num_frames, axis=0),
+                                   object_rot=np.repeat(truth.object_rot[:1], truth.num_frames, axis=0),
+                                   object_mesh=ObjectMesh.from_arrays(np.asarray(big.vertices), np.asarray(big.faces)))
+    out = finish(standing, interaction="tip_over")
+    (dropped,) = out.metadata["finishing"]["unreachable_phases_dropped"]
+    assert dropped["mode"] == "tip"
+    assert out.metadata["finishing"]["phases"] == [] and out.contacts[:, :2].max() == 0.0

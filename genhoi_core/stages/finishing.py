@@ -143,6 +143,7 @@ class ContactPhase:
     # The object's path: "object" (ContactDM's), "hands" (the hands' frame), "foot" (ContactDM's, a foot on it),
     # "kick" (pushed by the kicking foot of a motion that is known to kick, stages.foot_drive).
     mode: str = "object"
+    labelled_stop: int | None = None  # the labels' own stop where the phase ends before it (a tip: at the release)
     grasp_local: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))  # (H, 3) object frame
     normal_local: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))  # (H, 3) outward normals
 
@@ -639,7 +640,7 @@ def finish(seq: HOISequence, mesh=None, *, config: FinishingConfig | None = None
             if phase.mode == "object":
                 modes[phase.start] = "hands"
                 continue
-            contacts[phase.start:phase.stop, :2] = 0.0
+            contacts[phase.start:phase.labelled_stop or phase.stop, :2] = 0.0  # all of it: no remnant phase
             dropped.append(phase.to_dict())
         seq = dataclasses.replace(seq, contacts=contacts)
     finished.metadata["finishing"]["unreachable_phases_dropped"] = dropped
@@ -993,7 +994,7 @@ def _tip_over(phase: ContactPhase, wait: int, obj_pos: np.ndarray, obj_rot: np.n
                                 fps)
     angles = np.concatenate([tipping.held_turn(t1 - t0 + 1, plan.release), fall])
     obj_pos[t0:], obj_rot[t0:] = tipping.turned(p0, r0, plan.edge, angles)
-    phase.stop = t1 + 1
+    phase.labelled_stop, phase.stop = phase.stop, t1 + 1
 
 
 def _carried_where_held(phases, joints, hand_target, obj_pos, upright_z: float, config) -> np.ndarray:

@@ -9,7 +9,8 @@ until it lands on its next face, if that comes first) and let go; gravity takes 
 rest of the way, which the finishing stage leaves to MuJoCo (its own fall, a rigid body
 turning about the edge, only tells the free hands where to keep out of). So the hands follow it only
 as far as a person's do: past balance, not down to the floor (a 0.4 x 0.6 m box's side
-grasp moves 0.27 m to the balance point, 0.62 m to the floor).
+grasp at 0.42 m moves 0.27 m to the balance point, 0.42 m to 20 degrees past it, 0.62 m to
+the floor).
 
 Lengths in metres, angles in radians, times in frames.
 """
@@ -29,7 +30,9 @@ TAIL_FRAMES = 2  # frames the phase's hands may still hold it after the turn (th
 QUARTER_TURN_FRAMES = 48  # frames; the hands turn an object a quarter turn in this long (the generator: 36-48)
 MIN_TIP_FRAMES = 16  # frames; a held phase with fewer frames to turn in does not tip the object
 _MAX_LANDING_ANGLE = 0.75 * np.pi  # rad; a shape that lands later than this is turned this far
-RELEASE_PAST_BALANCE = np.radians(12.0)  # rad; the hands let go once the centre of mass is this far over the edge
+# rad; the hands let go once the centre of mass is this far over the edge (12 degrees: MuJoCo's welded object,
+# lagging the hands, was let go short of balance now and then and fell back; docs/evaluation.md "Tipping over")
+RELEASE_PAST_BALANCE = np.radians(20.0)
 _GRAVITY = 9.81  # m/s^2
 _FALL_SUBSTEPS = 8  # integration steps per frame of the fall
 
