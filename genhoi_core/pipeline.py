@@ -253,7 +253,7 @@ class GenHOIPipeline:
         self._report(callback, "verifying", 0, count)
         if verify_physics:
             rule = _text_rule(interaction)
-            results = _failed_kicks_refinished(verify.verify_candidates(finished, mesh=mesh, compliance=rule), raw,
+            results = _refinished_where_physics_fails(verify.verify_candidates(finished, mesh=mesh, compliance=rule), raw,
                                                motions, mesh, rule, interaction)
         else:
             results = [verify.CandidateResult(index=i, sequence=s, report=None, score=math.inf)
@@ -432,7 +432,7 @@ def _moved_by_hands(interaction: str | None) -> bool:
     return interaction is None or get_type(interaction).moved_by_hands
 
 
-def _failed_kicks_refinished(results, raw, motions, mesh, rule, interaction: str | None = None):
+def _refinished_where_physics_fails(results, raw, motions, mesh, rule, interaction: str | None = None):
     """``results`` where each candidate whose object MuJoCo moves (a kick, or a tip after the hands let go)
     and that fails the check is finished again, first with the check's own soft contacts for that object
     (rigid ones can send a rolling object elsewhere), then, for a kick, without it (the object stays

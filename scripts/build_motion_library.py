@@ -46,24 +46,6 @@ def _with_foot_contact(seq):
     return seq
 
 
-def _generated(kind: str, count: int, seed: int) -> list:
-    """``count`` sequences of type ``kind`` on the seen split's objects, seeds from ``seed`` on.
-
-    A seed whose type no attempt realises is skipped.
-    """
-    from genhoi_core.data.generator import generate_sequence
-
-    out = []
-    for s in range(seed, seed + _MAX_SEED_TRIES * count):
-        try:
-            out.append(generate_sequence(s, interaction=kind, split=_ADD_SPLIT))
-        except GenHOIError:
-            continue
-        if len(out) == count:
-            return out
-    raise GenHOIError(f"only {len(out)} of {count} {kind} sequences in {_MAX_SEED_TRIES * count} seeds from {seed}")
-
-
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--data", help="dataset directory (genhoi data build)")
@@ -84,7 +66,10 @@ def main() -> None:
     else:
         library = MotionLibrary.load(args.base)
     if args.add_type is not None:
-        added = _generated(args.add_type, args.add_count, args.add_seed)
+        from genhoi_core.data.generator import sequences_of_type
+
+        seeds = range(args.add_seed, args.add_seed + _MAX_SEED_TRIES * args.add_count)
+        added = [seq for _, seq in sequences_of_type(args.add_type, _ADD_SPLIT, seeds, args.add_count)]
         library = library.extended(MotionLibrary.from_sequences(added, encoder))
     library.save(args.out)
     kicks = int((library.foot_contacts[:, 0] >= 0).sum())

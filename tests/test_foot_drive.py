@@ -115,7 +115,7 @@ def test_a_kick_that_fails_physics_is_finished_without_it(kick):
     """A low foot wedges a cone against the floor (the box's kick meets its sloped side): that version
     fails the check with rigid and with soft contacts, so the candidate is finished again as any motion
     is, and that one is plausible."""
-    from genhoi_core.pipeline import _failed_kicks_refinished, _text_rule
+    from genhoi_core.pipeline import _refinished_where_physics_fails, _text_rule
 
     cone, _ = ObjectMesh.from_arrays(*_arrays(trimesh.creation.cone(radius=0.2, height=0.35))).canonicalised()
     raw = _standing_still(kick, cone, offset=(0.0, 0.0))
@@ -124,7 +124,7 @@ def test_a_kick_that_fails_physics_is_finished_without_it(kick):
     results = verify.verify_candidates([kicked], mesh=cone, compliance=rule)
     assert not results[0].report.plausible
     retrieved = dataclasses.replace(kick, metadata={"library_foot_contact": kick.metadata["foot_contact_interval"]})
-    [out] = _failed_kicks_refinished(results, [raw], [retrieved], cone, rule)
+    [out] = _refinished_where_physics_fails(results, [raw], [retrieved], cone, rule)
     assert out.report.plausible and out.index == 0
     assert all(p["mode"] != "kick" for p in out.sequence.metadata["finishing"]["phases"])
 

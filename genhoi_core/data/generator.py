@@ -162,6 +162,23 @@ def generate_sequence(seed: int, *, interaction: str | None = None, obj=None, sp
     raise GenerationError(f"could not generate {inter or 'an interaction'} (seed {seed}): {last_err}")
 
 
+def sequences_of_type(interaction: str, split: str, seeds, count: int) -> list[tuple[int, HOISequence]]:
+    """(seed, sequence) for the first ``count`` seeds of ``seeds`` (an iterable of ints) whose
+    :func:`generate_sequence` realises ``interaction`` on ``split``'s objects; a seed that realises
+    none is skipped. For a type random draws leave out (``InteractionType.in_training``), which no
+    built dataset holds: the motion library's and ``genhoi eval plausibility --interaction``'s."""
+    out, tried = [], 0
+    for seed in seeds:
+        tried += 1
+        try:
+            out.append((int(seed), generate_sequence(int(seed), interaction=interaction, split=split)))
+        except GenHOIError:
+            continue
+        if len(out) == count:
+            return out
+    raise GenHOIError(f"only {len(out)} of {count} {interaction} sequences on the {split} objects in {tried} seeds")
+
+
 def _check_physics(seq: HOISequence, interaction: str) -> None:
     """PlanError when ``interaction`` is physics-checked and genhoi's MuJoCo check rejects ``seq``."""
     if not get_type(interaction).physics_checked:

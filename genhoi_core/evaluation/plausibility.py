@@ -46,24 +46,12 @@ def generated_items(set_name: str, split, interaction: str, count: int, *, seed:
     this way. Sequence i is the i-th of the split's dataset seeds (``sequence_seed``) that realises the
     type; item i uses seed + i."""
     from genhoi_core.data.build import sequence_seed
-    from genhoi_core.data.generator import generate_sequence
-    from genhoi_core.errors import GenHOIError
+    from genhoi_core.data.generator import sequences_of_type
 
-    items, index = [], 0
-    while len(items) < count:
-        if index >= 4 * count:
-            raise GenHOIError(f"the generator realised {len(items)} of {count} {interaction} sequences on the "
-                              f"{split.split} objects in {index} seeds")
-        try:
-            truth = generate_sequence(sequence_seed(split.seed, index, split.split), interaction=interaction,
-                                      split=split.split)
-        except GenHOIError:
-            index += 1
-            continue
-        index += 1
-        items.append(PlausibilityItem(set_name=set_name, object_name=truth.metadata["object_name"], kind=interaction,
-                                      text=truth.metadata["texts"][0], mesh=truth.object_mesh, seed=seed + len(items)))
-    return items
+    seeds = (sequence_seed(split.seed, i, split.split) for i in range(4 * count))
+    return [PlausibilityItem(set_name=set_name, object_name=truth.metadata["object_name"], kind=interaction,
+                             text=truth.metadata["texts"][0], mesh=truth.object_mesh, seed=seed + i)
+            for i, (_, truth) in enumerate(sequences_of_type(interaction, split.split, seeds, count))]
 
 
 def heldout_plausibility_items(directory, *, per_object: int = 3, seed: int = 0,

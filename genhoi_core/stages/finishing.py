@@ -141,7 +141,8 @@ class ContactPhase:
     hands: tuple[int, ...]
     lifts: bool = False
     # The object's path: "object" (ContactDM's), "hands" (the hands' frame), "foot" (ContactDM's, a foot on it),
-    # "kick" (pushed by the kicking foot of a motion that is known to kick, stages.foot_drive).
+    # "kick" (pushed by the kicking foot of a motion that is known to kick, stages.foot_drive), "tip" (turned over
+    # a bottom edge by the hands, stages.tipping).
     mode: str = "object"
     labelled_stop: int | None = None  # the labels' own stop where the phase ends before it (a tip: at the release)
     grasp_local: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))  # (H, 3) object frame

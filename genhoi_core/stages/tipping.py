@@ -60,20 +60,21 @@ class TipPlan:
 def pivot_edge(vertices: np.ndarray, toward: np.ndarray) -> PivotEdge:
     """The footprint edge of ``vertices`` ((N, 3) world, m) whose outward normal is nearest the
     horizontal direction ``toward``: the edge a push along ``toward`` tips the object over."""
+    from scipy.spatial import ConvexHull, QhullError
+
     toward = M.normalize(np.r_[np.asarray(toward, np.float64)[:2], 0.0])
     low = float(vertices[:, 2].min())
     foot = vertices[vertices[:, 2] <= low + _FOOTPRINT_BAND, :2]
-    centre = vertices[:, :2].mean(axis=0)
-    hull = _hull_2d(foot)
-    if len(hull) < 3:  # it stands on a point or a line: the edge through its lowest point, square to the push
+    try:
+        hull = ConvexHull(foot)
+    except (ValueError, QhullError):  # it stands on a point or a line: the edge through its lowest point
         point = foot[np.argmax(foot @ toward[:2])]
         return PivotEdge(point=np.r_[point, low], normal=toward, axis=np.cross([0.0, 0.0, 1.0], toward))
-    edges = np.roll(hull, -1, axis=0) - hull
-    normals = M.normalize(np.stack([edges[:, 1], -edges[:, 0], np.zeros(len(edges))], axis=1))  # counter-clockwise
-    best = int(np.argmax(normals @ toward))
-    direction = M.normalize(np.r_[edges[best], 0.0])
-    point = hull[best] + ((centre - hull[best]) @ direction[:2]) * direction[:2]  # the edge's point nearest the centre
-    normal = normals[best]
+    normals, offsets = hull.equations[:, :2], hull.equations[:, 2]  # outward unit normals: n . x + c <= 0 inside
+    best = int(np.argmax(normals @ toward[:2]))
+    centre = vertices[:, :2].mean(axis=0)
+    point = centre - (normals[best] @ centre + offsets[best]) * normals[best]  # the edge's point nearest the centre
+    normal = np.r_[normals[best], 0.0]
     return PivotEdge(point=np.r_[point, low], normal=normal, axis=np.cross([0.0, 0.0, 1.0], normal))
 
 
@@ -142,25 +143,3 @@ def falling_turn(frames: int, plan: TipPlan, com: np.ndarray, gyration_sq: float
             theta = min(theta + omega * dt, plan.landing)
         out[t] = theta
     return out
-
-
-def _hull_2d(points: np.ndarray) -> np.ndarray:
-    """Counter-clockwise convex hull of (N, 2) points (Andrew's monotone chain); fewer than 3
-    rows when they are collinear."""
-    pts = np.unique(np.round(points, 9), axis=0)  # duplicates out (a vertex shared by faces)
-    if len(pts) < 3:
-        return pts
-
-    def cross(o, a, b):
-        return (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0])
-
-    lower, upper = [], []
-    for p in pts:
-        while len(lower) >= 2 and cross(lower[-2], lower[-1], p) <= 0:
-            lower.pop()
-        lower.append(p)
-    for p in pts[::-1]:
-        while len(upper) >= 2 and cross(upper[-2], upper[-1], p) <= 0:
-            upper.pop()
-        upper.append(p)
-    return np.array(lower[:-1] + upper[:-1])
