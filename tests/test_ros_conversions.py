@@ -236,7 +236,8 @@ def test_report_round_trip_through_serialization():
     report = PlausibilityReport(
         plausible=False, verdict="implausible", reasons=["object floats for 12 frames"],
         max_penetration_cm=2.5, mean_penetration_cm=0.75, frames_over_threshold=4,
-        object_floor_penetration_max_cm=0.0, foot_floor_penetration_max_cm=1.25, floating_frames=12,
+        object_floor_penetration_max_cm=0.0, foot_floor_penetration_max_cm=1.25,
+        object_support_penetration_max_cm=0.5, body_support_penetration_max_cm=1.5, floating_frames=12,
         longest_floating_run=12, contact_label_agreement=0.875, foot_sliding_cm_per_frame=0.5,
         tracking_position_error_mean_cm=float("nan"), tracking_position_error_max_cm=float("nan"),
         tracking_rotation_error_mean_deg=float("nan"), tracking_rotation_error_max_deg=float("nan"),

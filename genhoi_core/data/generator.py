@@ -19,6 +19,7 @@ from genhoi_core.data import text as TX
 from genhoi_core.data.interactions import PlanError, body_penetration, execute, support_penetration
 from genhoi_core.data.types import INTERACTIONS, TRAINING_INTERACTIONS, get_type
 from genhoi_core.errors import GenHOIError
+from genhoi_core.geometry.support import METADATA_KEY as support_key, SupportBox
 from genhoi_core.sequence import HOISequence
 from genhoi_core.skeleton import BodyShape
 
@@ -208,8 +209,8 @@ def _build(seed, split, obj, interaction, shape, limbs, script, exe, rng, num_fr
         "contact_intervals": _jsonable([list(c) if c is not None else None for c in script.contact]),
         "max_contact_error_m": exe.max_contact_error,
     }
-    if script.support is not None:  # place_at_height: the box the object ends on (not in the MuJoCo scene)
-        metadata["support"] = {k: [float(x) for x in v] for k, v in script.support.items()}
+    if script.support is not None:  # place_at_height: the box the object ends on
+        metadata[support_key] = script.support.to_metadata()
     if script.foot is not None:  # kick: [foot side (0 left, 1 right), c0, c1], foot on the object for c0 <= t < c1
         metadata["foot_contact_interval"] = [script.foot.side, *script.foot.contact]
     root, local, obj_pos, obj_rot, contacts = pose.root_pos, pose.local_rot, script.obj_pos, script.obj_rot, \
@@ -313,11 +314,9 @@ def physical_checks(seq: HOISequence, surface=None, *, sdf=None, frame_stride: i
         free &= ~((frames >= foot[1]) & (frames < foot[2]))
     verts = np.asarray(mesh.vertices)
     lowest = np.einsum("tij,nj->tni", R, verts)[..., 2].min(axis=1) + p[:, 2]
-    support = seq.metadata.get("support")
+    support = SupportBox.of(seq)
     if support is not None:  # over the support box, the object rests on its top instead of the floor
-        c, h = np.asarray(support["center"]), np.asarray(support["half_extents"])
-        over = np.all(np.abs(p[:, :2] - c[:2]) <= h[:2], axis=1)
-        lowest = lowest - np.where(over, c[2] + h[2], 0.0)
+        lowest = lowest - np.where(support.over_top(p), support.top_m, 0.0)
     out["float_max"] = float(np.abs(lowest[free]).max()) if free.any() else 0.0
     both_free = free[1:] & free[:-1]
     step = np.linalg.norm(np.diff(p, axis=0), axis=-1)

@@ -21,6 +21,7 @@ import numpy as np
 
 from genhoi_core.data import motion as M
 from genhoi_core.data.objects import LibraryObject
+from genhoi_core.geometry.support import SupportBox
 
 APPROACH_OFFSET = 0.10  # m; hands come in (and leave) along the surface normal from this far
 REACH_FRAMES = (13, 18)  # frames from relaxed arm to contact
@@ -60,7 +61,7 @@ class Script:
     reach: int = 15
     params: dict = field(default_factory=dict)  # for the text: direction, side, turn...
     foot: "FootDrive | None" = None  # a foot that leaves the gait to touch/drive the object (kick)
-    support: dict | None = None  # {"center": (3,), "half_extents": (3,)} world box the object ends on (m)
+    support: SupportBox | None = None  # the box the object ends on (place_at_height)
 
 
 @dataclass
@@ -516,20 +517,13 @@ def capsule_axis_points(limbs: M.Limbs, pose: M.PoseResult, frames, samples: int
     return J[:, :, None] + np.einsum("fpij,psj->fpsi", G, local), body.capsule_radii()
 
 
-def box_sdf(points, center, half):
-    """Signed distance (m) of world points to an axis-aligned box (a support surface)."""
-    q = np.abs(np.asarray(points) - np.asarray(center)) - np.asarray(half)
-    return np.linalg.norm(np.maximum(q, 0.0), axis=-1) + np.minimum(q.max(axis=-1), 0.0)
-
-
 def support_penetration(limbs: M.Limbs, pose: M.PoseResult, script: Script, obj: LibraryObject) -> tuple:
     """Deepest (body capsules, object vertices) penetration (m, >= 0) into the script's support box."""
-    centre, half = script.support["center"], script.support["half_extents"]
     fr = np.arange(len(script.yaw))
     world, radii = capsule_axis_points(limbs, pose, fr)
-    body_depth = float((radii[None, :, None] - box_sdf(world, centre, half)).max())
+    body_depth = float((radii[None, :, None] - script.support.signed_distance(world)).max())
     verts = np.einsum("tij,nj->tni", script.obj_rot, obj.vertices) + script.obj_pos[:, None]
-    obj_depth = float(-box_sdf(verts, centre, half).min())
+    obj_depth = float(-script.support.signed_distance(verts).min())
     return max(0.0, body_depth), max(0.0, obj_depth)
 
 

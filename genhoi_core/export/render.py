@@ -31,11 +31,15 @@ import numpy as np
 from genhoi_core import representation
 from genhoi_core.errors import FileFormatError, GenHOIError
 from genhoi_core.export import ros_layout
+from genhoi_core.geometry.support import SupportBox
 
 MAX_RENDER_FACES = 500  # object faces drawn per image
 DEFAULT_VIEW = (18.0, -60.0)  # matplotlib (elevation, azimuth), degrees
 _DPI = 100
 _GRID_STEP_M = 0.5  # floor grid spacing, metres
+# The 12 triangles of a box, as indices into its corners ordered by (x, y, z) sign bits.
+_BOX_FACES = np.array([[0, 1, 3], [0, 3, 2], [4, 6, 7], [4, 7, 5], [0, 4, 5], [0, 5, 1],
+                       [2, 3, 7], [2, 7, 6], [0, 2, 6], [0, 6, 4], [1, 5, 7], [1, 7, 3]])
 _MARGIN_M = 0.25  # free space around the action bounds, metres
 _LIGHT = np.array([0.3, -0.5, 0.8]) / np.linalg.norm([0.3, -0.5, 0.8])
 _AMBIENT = 0.35  # unlit share of a face's colour (unitless)
@@ -140,6 +144,7 @@ class _Scene:
         self.body_light = key / np.linalg.norm(key)
         self.faces_per_part = len(_TEMPLATE[-1])
         self.mesh = _render_mesh(seq.object_mesh) if _has_object(seq) else None
+        self.support = self._support_faces(SupportBox.of(seq))
         self.all_ends = ros_layout.capsule_ends_world(seq, np.arange(seq.num_frames))
         lo, hi = self._bounds()
         self.axes, self.polys, self.labels = [], [], []
@@ -172,6 +177,8 @@ class _Scene:
         if self.mesh is not None:
             corners = np.array(np.meshgrid(*np.stack([self.mesh[0].min(0), self.mesh[0].max(0)]).T)).reshape(3, -1).T
             points.append(self.seq.object_points_world(corners).reshape(-1, 3))
+        if self.support is not None:
+            points.append(self.support[0].reshape(-1, 3))
         points = np.concatenate(points)
         lo, hi = points.min(0) - _MARGIN_M, points.max(0) + _MARGIN_M
         lo[2] = min(lo[2], 0.0)  # keep the floor in view
@@ -184,6 +191,18 @@ class _Scene:
         lines = [[(x, ys[0], 0.0), (x, ys[-1], 0.0)] for x in xs]
         lines += [[(xs[0], y, 0.0), (xs[-1], y, 0.0)] for y in ys]
         return np.asarray(lines)
+
+    @staticmethod
+    def _support_faces(support) -> tuple[np.ndarray, np.ndarray] | None:
+        """The support box's 12 triangles and their shaded colours (it stands still), or None."""
+        if support is None:
+            return None
+        signs = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)], np.float64)
+        corners = support.center + signs * support.half_extents
+        tri = corners[_BOX_FACES]
+        shade = _AMBIENT + (1.0 - _AMBIENT) * np.abs(_face_normals(tri) @ _LIGHT)
+        rgb = shade[:, None] * np.asarray(ros_layout.SUPPORT_RGBA[:3])
+        return tri, np.concatenate([rgb, np.ones((len(tri), 1))], axis=1)
 
     def _body(self, frame: int) -> tuple[np.ndarray, np.ndarray]:
         geom = ros_layout.capsule_geometry(self.seq, frame)
@@ -216,6 +235,8 @@ class _Scene:
         if self.mesh is not None:
             obj_tri, obj_colors = self._object(frame)
             tri, colors = np.concatenate([tri, obj_tri]), np.concatenate([colors, obj_colors])
+        if self.support is not None:
+            tri, colors = np.concatenate([tri, self.support[0]]), np.concatenate([colors, self.support[1]])
         self.polys[panel].set_verts(tri)
         self.polys[panel].set_facecolor(colors)
         self.labels[panel].set_text(f"t = {frame / self.seq.fps:5.2f} s  (frame {frame})")

@@ -53,6 +53,7 @@ import numpy as np
 
 from genhoi_core import body, rotations, skeleton
 from genhoi_core.errors import SequenceError, SkeletonError
+from genhoi_core.geometry.support import SupportBox
 
 # ---------------------------------------------------------------- joint layout
 
@@ -286,6 +287,7 @@ BONE_RGBA = (0.20, 0.45, 0.85, 1.0)
 JOINT_RGBA = (0.10, 0.20, 0.55, 1.0)
 CONTACT_RGBA = (0.95, 0.10, 0.10, 1.0)  # hands/feet blend toward this with the contact probability
 OBJECT_RGBA = (0.55, 0.55, 0.60, 0.9)
+SUPPORT_RGBA = (0.60, 0.50, 0.40, 1.0)  # the shelf / table a placed object ends on
 BONE_WIDTH_M = 0.02  # LINE_LIST scale.x
 JOINT_DIAMETER_M = 0.05  # SPHERE_LIST scale
 DEFAULT_MARKER_MAX_FACES = 2000  # object TRIANGLE_LIST budget per frame (bag size / encode time)
@@ -461,10 +463,11 @@ def _quat_z_to(directions: np.ndarray) -> np.ndarray:
 
 
 class CapsuleMarker(NamedTuple):
-    """One CYLINDER or SPHERE marker of the capsule body (namespace :data:`BODY_MARKER_NS`)."""
+    """One CYLINDER or SPHERE marker of the capsule body (namespace :data:`BODY_MARKER_NS`), or the
+    support's CUBE (:func:`support_marker`)."""
 
     marker_id: int
-    kind: int  # MARKER_CYLINDER or MARKER_SPHERE
+    kind: int  # MARKER_CYLINDER or MARKER_SPHERE (MARKER_CUBE: the support)
     position: np.ndarray  # (3,) metres
     quat_xyzw: np.ndarray  # (4,)
     scale: tuple[float, float, float]  # diameters (and cylinder length), metres
@@ -505,6 +508,7 @@ def capsule_markers_at(seq, frames) -> list[list[CapsuleMarker]]:
     return out
 
 
+MARKER_CUBE = 1
 MARKER_SPHERE = 2
 MARKER_CYLINDER = 3
 MARKER_LINE_LIST = 5
@@ -512,7 +516,19 @@ MARKER_SPHERE_LIST = 7
 MARKER_TRIANGLE_LIST = 11
 MARKER_ADD = 0
 BODY_MARKER_NS = "genhoi/body"
+SUPPORT_MARKER_NS = "genhoi/support"
 _NS_PER_S = 1_000_000_000
+
+
+def support_marker(seq) -> CapsuleMarker | None:
+    """The scene's support (a shelf or table, :class:`SupportBox`) as one CUBE marker, id 0 in
+    :data:`SUPPORT_MARKER_NS` (it stands still; sent with every frame so that a late viewer sees it);
+    None when the sequence has no support."""
+    support = SupportBox.of(seq)
+    if support is None:
+        return None
+    return CapsuleMarker(0, MARKER_CUBE, support.center, np.array([0.0, 0.0, 0.0, 1.0]),
+                         tuple(float(v) for v in 2.0 * support.half_extents), SUPPORT_RGBA)
 
 
 def frame_time_ns(frame: int, fps: float, start_time_ns: int = 0) -> int:
@@ -578,7 +594,8 @@ def marker_array_dict(seq, frame: int, time_ns: int, frame_id: str = "world", *,
     posed at the object pose. Pass the triangles in once per sequence: they are
     the same every frame. The capsule body follows in namespace
     :data:`BODY_MARKER_NS` (:func:`capsule_markers`: a CYLINDER and two SPHEREs per
-    body part, ids ``3p .. 3p+2``). A marker's ``points`` and ``colors`` are
+    body part, ids ``3p .. 3p+2``), and a scene's support in :data:`SUPPORT_MARKER_NS`
+    (:func:`support_marker`). A marker's ``points`` and ``colors`` are
     ``(n, 3)`` and ``(n, 4)`` float arrays (rows x, y, z and r, g, b, a), which
     :mod:`cdr` encodes directly.
     """
@@ -602,10 +619,12 @@ def marker_array_dicts(seq, times_ns, frame_id: str = "world", *, frames=None,
     object_quats = None
     if object_triangles is not None:
         object_quats = rotations.matrix_to_quat_xyzw(np.asarray(seq.object_rot[frames], np.float64))
-    return _frame_markers(seq, frames, times_ns, frame_id, capsules, object_triangles, object_quats)
+    return _frame_markers(seq, frames, times_ns, frame_id, capsules, object_triangles, object_quats,
+                          support_marker(seq))
 
 
-def _frame_markers(seq, frames, times_ns, frame_id, capsules, object_triangles, object_quats) -> Iterator[dict]:
+def _frame_markers(seq, frames, times_ns, frame_id, capsules, object_triangles, object_quats,
+                   support: CapsuleMarker | None) -> Iterator[dict]:
     for n, (frame, time_ns) in enumerate(zip(frames, times_ns)):
         geom = skeleton_marker_geometry(seq, frame)
         markers = [
@@ -621,6 +640,10 @@ def _frame_markers(seq, frames, times_ns, frame_id, capsules, object_triangles, 
         markers += [_marker(BODY_MARKER_NS, c.marker_id, c.kind, time_ns, frame_id,
                             pose=pose_dict(c.position, c.quat_xyzw), scale=c.scale, color=c.rgba)
                     for c in capsules[n]]
+        if support is not None:
+            markers.append(_marker(SUPPORT_MARKER_NS, support.marker_id, support.kind, time_ns, frame_id,
+                                   pose=pose_dict(support.position, support.quat_xyzw), scale=support.scale,
+                                   color=support.rgba))
         yield {"markers": markers}
 
 

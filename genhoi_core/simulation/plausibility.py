@@ -16,7 +16,9 @@ separates the shapes, which over-reports thin parts crossing a capsule (a table
 top through a forearm reads radius + thickness). From the replay: penetration
 per part, floating frames, geometric hand contact (hand joint within 5 cm of the
 object surface, the CHOIS/OMOMO rule) versus the contact labels; analytically:
-object-floor and foot-floor penetration and NeMF foot sliding.
+object-floor and foot-floor penetration and NeMF foot sliding, and where the scene
+has a support (a shelf the object is put on), object and body penetration into it; the
+object resting on its top is supported as on the floor.
 
 **Dynamic check.** The humanoid is replayed as mocap bodies (kinematic, infinite
 mass) whose capsules *do* collide with the object; the object is released as a
@@ -59,6 +61,7 @@ _FOOT_PARTS = (part_index("left_foot"), part_index("right_foot"))
 _FOOT_SLIDING_JOINTS = ((skeleton.LEFT_ANKLE, 0.08), (skeleton.RIGHT_ANKLE, 0.08),
                         (skeleton.LEFT_FOOT, 0.04), (skeleton.RIGHT_FOOT, 0.04))
 _CM = 100.0
+_SUPPORT_AXIS_SAMPLES = 9  # points along each capsule's axis probed against the support box (exact for a box face)
 _RIGID_TIMECONST_STEPS = 2.0  # rigid_contacts: contact time constant in time steps (MuJoCo's stable minimum)
 _RIGID_SOLIMP = (0.99, 0.999, 0.001, 0.5, 2.0)  # rigid_contacts: impedance near 1 (as firm as the grasp weld)
 
@@ -123,6 +126,9 @@ class SimSettings:
 
 # ----------------------------------------------------------------------------- the report
 
+# Report fields added after reports were first saved, with the value they had then (no support).
+_ADDED_LATER = {"object_support_penetration_max_cm": 0.0, "body_support_penetration_max_cm": 0.0}
+
 @dataclass
 class PlausibilityReport:
     """The result of :func:`check_plausibility`.
@@ -141,6 +147,8 @@ class PlausibilityReport:
     frames_over_threshold: int
     object_floor_penetration_max_cm: float
     foot_floor_penetration_max_cm: float
+    object_support_penetration_max_cm: float
+    body_support_penetration_max_cm: float
     floating_frames: int
     longest_floating_run: int
     contact_label_agreement: float
@@ -180,6 +188,7 @@ class PlausibilityReport:
     @classmethod
     def from_dict(cls, data: dict) -> "PlausibilityReport":
         names = [f.name for f in fields(cls)]
+        data = {**_ADDED_LATER, **data}
         missing = [n for n in names if n not in data]
         if missing:
             raise GenHOIError(f"plausibility report lacks fields {missing}")
@@ -200,6 +209,8 @@ class PlausibilityReport:
             f"{self.mean_penetration_cm:.2f} cm, {self.frames_over_threshold} frames over threshold",
             f"floor penetration: object {self.object_floor_penetration_max_cm:.2f} cm, feet "
             f"{self.foot_floor_penetration_max_cm:.2f} cm",
+            f"support penetration: object {self.object_support_penetration_max_cm:.2f} cm, body "
+            f"{self.body_support_penetration_max_cm:.2f} cm",
             f"floating: {self.floating_frames} frames, longest run {self.longest_floating_run} frames",
             f"contact-label agreement: {self.contact_label_agreement:.1%} of frames",
             f"foot sliding: {self.foot_sliding_cm_per_frame:.3f} cm/frame",
@@ -226,6 +237,8 @@ class SimTrace:
     part_depth_m: np.ndarray  # (T, P) penetration depth: deepest capsule point below the object surface
     hand_distance_m: np.ndarray  # (T, 2) hand joint to object surface, capped
     object_lowest_z_m: np.ndarray  # (T,)
+    object_support_depth_m: np.ndarray  # (T,) deepest object vertex inside the support box (0 without one)
+    body_support_depth_m: np.ndarray  # (T,) deepest body capsule point inside the support box
     floating: np.ndarray  # (T,) bool: unsupported and untouched
     geometric_contact: np.ndarray  # (T, 2) bool
     capsule_ends_m: np.ndarray  # (T, P, 2, 3) capsule end points in the world
@@ -347,6 +360,15 @@ def _kinematic_pass(sim: sim_model.SimModel, seq, human, obj, th: PlausibilityTh
     vertices = sim.physics.vertices
     lowest = obj_pos[:, 2] + (obj_rot[:, 2, :] @ vertices.T).min(axis=1)
     supported = lowest <= th.floor_support_cm / _CM
+    object_support_depth, body_support_depth = np.zeros(num_frames), np.zeros(num_frames)
+    if sim.support is not None:  # it also rests on the support's top; neither it nor the body enters the box
+        world = np.einsum("tij,vj->tvi", obj_rot, vertices) + obj_pos[:, None]
+        supported |= sim.support.height_above_top(world).min(axis=1) <= th.floor_support_cm / _CM
+        object_support_depth = np.maximum(0.0, -sim.support.signed_distance(world).min(axis=1))
+        axis = ends[:, :, None, 0] + np.linspace(0.0, 1.0, _SUPPORT_AXIS_SAMPLES)[:, None] * (
+            ends[:, :, None, 1] - ends[:, :, None, 0])  # (T, P, S, 3) points along each capsule's axis
+        inside = sim.part_radius[None, :, None] - sim.support.signed_distance(axis)
+        body_support_depth = np.maximum(0.0, inside.max(axis=(1, 2)))
     support_m = th.body_support_cm / _CM
     # Exact distances are needed (a) wherever a capsule may overlap a hull (penetration), and
     # (b) off the floor, until one part is found within the support distance (floating).
@@ -384,7 +406,8 @@ def _kinematic_pass(sim: sim_model.SimModel, seq, human, obj, th: PlausibilityTh
 
     geometric = hand_dist <= th.contact_distance_cm / _CM
     trace = SimTrace(part_distance_m=part_dist, part_depth_m=part_depth, hand_distance_m=hand_dist,
-                     object_lowest_z_m=lowest, floating=~supported & ~touched, geometric_contact=geometric,
+                     object_lowest_z_m=lowest, object_support_depth_m=object_support_depth,
+                     body_support_depth_m=body_support_depth, floating=~supported & ~touched, geometric_contact=geometric,
                      capsule_ends_m=ends)
     return trace
 
@@ -618,6 +641,17 @@ def _report(seq, sim, trace: SimTrace, th: PlausibilityThresholds, ran_dynamic: 
     if foot_floor > th.foot_floor_penetration_cm:
         reasons.append(f"a foot sinks {foot_floor:.1f} cm into the floor (limit {th.foot_floor_penetration_cm:g} cm)")
 
+    # The support: the object rests on its top (the floor's limit), the body keeps out of it (the object's).
+    obj_support = float(trace.object_support_depth_m.max()) * _CM
+    if obj_support > th.object_floor_penetration_cm:
+        reasons.append(f"object sinks {obj_support:.1f} cm into the support (limit {th.object_floor_penetration_cm:g} cm)")
+    body_support_cm = trace.body_support_depth_m * _CM
+    body_support = float(body_support_cm.max())
+    into_support = int((body_support_cm > th.penetration_cm).sum())
+    if into_support > th.max_penetration_frames:
+        reasons.append(f"the body runs into the support deeper than {th.penetration_cm:g} cm in {into_support} "
+                       f"frames (limit {th.max_penetration_frames}); max {body_support:.1f} cm")
+
     # Floating.
     runs = _runs(trace.floating)
     longest = max((n for _, n in runs), default=0)
@@ -681,6 +715,7 @@ def _report(seq, sim, trace: SimTrace, th: PlausibilityThresholds, ran_dynamic: 
         plausible=plausible, verdict=PLAUSIBLE if plausible else IMPLAUSIBLE, reasons=reasons,
         max_penetration_cm=max_pen, mean_penetration_cm=mean_pen, frames_over_threshold=over,
         object_floor_penetration_max_cm=obj_floor, foot_floor_penetration_max_cm=foot_floor,
+        object_support_penetration_max_cm=obj_support, body_support_penetration_max_cm=body_support,
         floating_frames=int(floating_frames), longest_floating_run=int(longest),
         contact_label_agreement=agreement, foot_sliding_cm_per_frame=sliding,
         tracking_position_error_mean_cm=pos_mean, tracking_position_error_max_cm=pos_max,

@@ -77,5 +77,8 @@ string object_mesh_uri
 string object_mesh_sha256
 
 # Extra JSON-encoded information about how the sequence was made (seed,
-# keyframe indices, timings in s, ...): a JSON object, "" if none.
+# keyframe indices, timings in s, ...): a JSON object, "" if none. Its
+# "support" entry, when present, is part of the scene: the shelf or table the
+# object is put on, {"center": [x, y, z], "half_extents": [hx, hy, hz]} (world
+# frame, m; a box standing on the floor), which the MuJoCo check collides with.
 string metadata_json

@@ -33,6 +33,12 @@ float32 object_floor_penetration_max_cm
 # Maximum depth of either foot below the floor plane z = 0 (cm).
 float32 foot_floor_penetration_max_cm
 
+# --- support surface (a shelf or table in the scene; 0 when there is none) ------
+# Maximum depth of the object inside the support box (cm).
+float32 object_support_penetration_max_cm
+# Maximum depth of any body capsule inside the support box (cm).
+float32 body_support_penetration_max_cm
+
 # --- floating object -----------------------------------------------------------
 # Number of frames in which the object is neither supported nor held (frames).
 uint32 floating_frames

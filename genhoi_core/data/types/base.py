@@ -20,6 +20,8 @@ new type is one module under ``genhoi_core/data/types/`` plus one line in
   finishing stage sets a held, lifted object down at least this far from where it took it;
 * ``tips_over``: the hands tip the object over a bottom edge (the finishing stage turns it
   until it lands on another face);
+* ``places_on_support``: the hands put the object up on a raised support (a shelf, a table): the
+  finishing stage sets the last lifted phase down on a box it adds to the scene under it;
 * ``one_hand``: one hand holds the object (the finishing stage gives it the labels of both);
 * ``physics_checked``: the generator replays each sequence of the type in MuJoCo
   (:func:`genhoi_core.simulation.check_plausibility`) and tries the next attempt
@@ -71,6 +73,9 @@ class InteractionType:
     # The text tips the object over onto another face: the finishing stage turns it over its bottom edge
     # away from the body while the hands hold it (genhoi_core.stages.tipping), until it lands.
     tips_over: bool = False
+    # The text puts the object up on a raised support (a shelf, a ledge, a table): the finishing stage sets
+    # its last lifted phase down on a box of the asked height that it adds to the scene under the object.
+    places_on_support: bool = False
 
     def prototype_texts(self) -> list[str]:
         """The type's paraphrase set: every text of every prototype, with GENERIC_NOUNS."""

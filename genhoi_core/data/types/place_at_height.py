@@ -1,10 +1,11 @@
 """place_at_height: two hands lift the object, carry it a few steps and put it on a raised support.
 
 The support (a box, like a low table or shelf) is part of the sequence: its centre and
-half extents are in ``metadata["support"]`` (world frame, m), and the physical checks
-let the object rest on its top. The MuJoCo scene (genhoi_core.simulation) does not
-model it yet, so the plausibility check would see the object float: the type is kept
-out of training and random draws (``in_training=False``) until it does.
+half extents are in ``metadata["support"]`` (world frame, m,
+:class:`~genhoi_core.geometry.support.SupportBox`); the physical checks and the MuJoCo
+scene let the object rest on its top. The type stays out of random draws
+(``in_training=False``): the shipped dataset and networks were made without it, and the
+motion library holds generated motions of it instead (docs/training.md).
 """
 
 from __future__ import annotations
@@ -14,6 +15,7 @@ import numpy as np
 from genhoi_core.data.interactions import (arc_path, carry_approach, PlanError, Script, ScriptBuilder,
                                            TALL_OBJECT)
 from genhoi_core.data.types.base import InteractionType, liftable
+from genhoi_core.geometry.support import SupportBox
 from genhoi_core.metrics import compliance as C
 
 _SUPPORT_HEIGHT = (0.3, 0.55)  # m; top of the support surface
@@ -52,9 +54,7 @@ def script(obj, limbs, rng, T) -> Script:
     # the support: an axis-aligned box under the placed object's footprint, a margin wider
     # (support_penetration in the generator rejects an attempt whose legs or object run into it)
     verts = obj.vertices @ b.obj_rot[t_d1].T + end
-    margin = float(rng.uniform(*_SUPPORT_MARGIN))
-    lo, hi = verts[:, :2].min(axis=0) - margin, verts[:, :2].max(axis=0) + margin
-    support = {"center": np.array([*(lo + hi) / 2, top_z / 2]), "half_extents": np.array([*(hi - lo) / 2, top_z / 2])}
+    support = SupportBox.under(verts[:, :2], top_z, float(rng.uniform(*_SUPPORT_MARGIN)))
     b.params.update(style=style, height=top_z)
     s = b.script("place_at_height", grasps, [(c0, c1), (c0, c1)], reach)
     s.support = support
@@ -76,6 +76,7 @@ def supports(obj) -> bool:
 TYPE = InteractionType(
     name="place_at_height", summary="two hands lift the object and put it on a raised support surface.",
     script=script, texts=texts, supports=supports, compliance=C.all_of(C.ends_raised(_MIN_RAISED)),
+    lift_min_m=C.LIFT_ASKED_M, places_on_support=True,
     phrases=("Put the {o} on the shelf.", "Place the {o} up on the ledge.", "Set the {o} on top of the counter.",
              "Lift the {o} up onto the platform.",
              "Put the {o} up on the table.",
