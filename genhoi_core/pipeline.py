@@ -182,7 +182,7 @@ class GenHOIPipeline:
                  num_frames: int = rep.WINDOW_FRAMES, seed: int = 0, sampler: SamplerOptions | None = None,
                  callback: ProgressFn | None = None, keyframe_object_poses: np.ndarray | None = None,
                  candidates: int = DEFAULT_CANDIDATES, finishing: bool = True, verify_physics: bool = True,
-                 ) -> GenerationResult:
+                 support_height_m: float = stage3.DEFAULT_SUPPORT_HEIGHT_M) -> GenerationResult:
         """Generate one interaction, the best of ``candidates``.
 
         Args:
@@ -203,6 +203,9 @@ class GenHOIPipeline:
                 ContactDM output, for ablations).
             verify_physics: check every candidate in MuJoCo and return the best
                 (a plausible one first); off: the first candidate, unchecked.
+            support_height_m: the height (m) of the shelf or table that a text asking to put the
+                object up on one places it on (finishing adds the box to the scene under the object,
+                ``metadata["support"]``); other texts ignore it.
         """
         timings: dict[str, float] = {}
         start = time.perf_counter()
@@ -213,6 +216,7 @@ class GenHOIPipeline:
             raise OptionsError(f"num_frames must be an integer in [1, {MAX_FRAMES}], got {num_frames!r}")
         num_frames = int(num_frames)
         count = _checked_candidates(candidates)
+        stage3.check_support_height(support_height_m)
         mesh = mesh if isinstance(mesh, ObjectMesh) else ObjectMesh.load(mesh)
         mesh, _ = mesh.canonicalised()
         geometry = self.geometry.get(mesh)
@@ -246,7 +250,8 @@ class GenHOIPipeline:
         self._report(callback, "finishing", 0, count)
         # A retrieved kick knows its kicking foot and frames: the finishing stage places the object at that foot.
         finished = [stage3.finish(seq, mesh, foot_contact=motion.metadata.get("library_foot_contact"),
-                                  kick_motion=motion, interaction=interaction) if finishing else seq
+                                  kick_motion=motion, interaction=interaction, support_height_m=support_height_m)
+                    if finishing else seq
                     for seq, motion in zip(raw, motions)]
         timings["finishing"] = time.perf_counter() - t0
         t0 = time.perf_counter()

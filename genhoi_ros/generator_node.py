@@ -57,6 +57,7 @@ from genhoi_core.export.ros_layout import DEFAULT_MARKER_MAX_FACES
 from genhoi_core.geometry.mesh import DEFAULT_MAX_FACES, ObjectMesh
 from genhoi_core.pipeline import GenerationCancelled, GenHOIPipeline, MAX_SAMPLER_STEPS
 from genhoi_core.representation import WINDOW_FRAMES
+from genhoi_core.stages.finishing import DEFAULT_SUPPORT_HEIGHT_M, SUPPORT_HEIGHT_RANGE_M
 from genhoi_ros import mesh_uri
 from genhoi_ros import message_builders as mb
 from genhoi_ros import node_utils, standard_msgs
@@ -79,6 +80,9 @@ PARAMETERS = [  # (name, default, descriptor); docs/ros.md lists them with units
     ("sampler", "ddim", d("Default diffusion sampler of a goal", constraints="ddim or ddpm")),
     ("sampler_steps", 50, d("Default DDIM denoising steps (DDPM always runs 1000)", int_range=(1, MAX_SAMPLER_STEPS))),
     ("guidance", True, d("Default for inference-time reconstruction guidance")),
+    ("support_height_m", DEFAULT_SUPPORT_HEIGHT_M,
+     d("Default height (m) of the shelf a 'put it on the shelf' goal places the object on (goal field 0)",
+       float_range=SUPPORT_HEIGHT_RANGE_M)),
     ("seed", 0, d("Default random seed of a goal (goal seed -1) and of topic commands", int_range=(0, 2**31 - 1))),
     ("fps", 30, d("Stream rate of joint_states/object_pose/markers (Hz); sequences are 30 fps", int_range=(1, 240))),
     ("frame_id", "world", d("Fixed frame of trajectories, poses and markers, and the URDF's root link (z up, m)")),
@@ -240,7 +244,8 @@ class GeneratorNode(Node):
                 mesh = self._load_mesh(self.params.mesh_uri)
             opts = self._defaults()
             request = mb.GenerationRequest(text=text, mesh=mesh, motion=None, num_frames=WINDOW_FRAMES, seed=opts.seed,
-                                           sampler=mb.sampler_options(opts.sampler, opts.sampler_steps, opts.guidance))
+                                           sampler=mb.sampler_options(opts.sampler, opts.sampler_steps, opts.guidance),
+                                           support_height_m=opts.support_height_m)
             self._generate(request, job, None, lambda: self._stopping)
         except GenHOIError as err:
             self.get_logger().warning(f"{job} failed: {mb.ERROR_NAMES[mb.error_code_for(err)]}: {err}")
@@ -253,7 +258,8 @@ class GeneratorNode(Node):
 
     def _defaults(self) -> mb.GeneratorDefaults:
         p = self.params
-        return mb.GeneratorDefaults(seed=p.seed, sampler=p.sampler, sampler_steps=p.sampler_steps, guidance=p.guidance)
+        return mb.GeneratorDefaults(seed=p.seed, sampler=p.sampler, sampler_steps=p.sampler_steps, guidance=p.guidance,
+                                    support_height_m=p.support_height_m)
 
     def _load_mesh(self, uri: str) -> ObjectMesh:
         path = mesh_uri.resolve_mesh_uri(uri, self._roots.resolved)

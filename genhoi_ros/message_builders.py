@@ -45,6 +45,7 @@ from genhoi_core.models.guidance import GuidanceConfig
 from genhoi_core.pipeline import GenerationCancelled, SamplerOptions
 from genhoi_core.representation import WINDOW_FRAMES
 from genhoi_core.sequence import HOISequence
+from genhoi_core.stages.finishing import check_support_height, DEFAULT_SUPPORT_HEIGHT_M
 from genhoi_core.text.validation import TextError
 from genhoi_ros.conversions import msg_to_mesh, msg_to_sequence
 
@@ -88,6 +89,7 @@ class GeneratorDefaults:
     sampler: str = "ddim"
     sampler_steps: int = 50
     guidance: bool = True
+    support_height_m: float = DEFAULT_SUPPORT_HEIGHT_M
 
 
 @dataclass
@@ -101,9 +103,11 @@ class GenerationRequest:
     seed: int
     sampler: SamplerOptions
     candidates: int = 0  # best-of-N; 0 = the pipeline's default (not passed)
+    support_height_m: float = DEFAULT_SUPPORT_HEIGHT_M  # m; the shelf a "put it on the shelf" text uses
 
     def kwargs(self) -> dict:
-        return {"motion": self.motion, "num_frames": self.num_frames, "seed": self.seed, "sampler": self.sampler}
+        return {"motion": self.motion, "num_frames": self.num_frames, "seed": self.seed, "sampler": self.sampler,
+                "support_height_m": self.support_height_m}
 
 
 def _guarded(code: int, what: str, make):
@@ -134,6 +138,8 @@ def request_from_goal(goal, *, defaults: GeneratorDefaults, load_mesh: Callable[
     sampler = _guarded(Result.INVALID_OPTIONS, "sampler options", lambda: sampler_options(
         goal.sampler or defaults.sampler, goal.sampler_steps or defaults.sampler_steps,
         defaults.guidance if goal.guidance == -1 else goal.guidance == 1))
+    support_height_m = _guarded(Result.INVALID_OPTIONS, "support_height_m", lambda: check_support_height(
+        float(goal.support_height_m) or defaults.support_height_m))
     if not 0 <= goal.candidates <= MAX_CANDIDATES:
         raise RequestError(Result.INVALID_OPTIONS, f"candidates must be 0 (pipeline default) or 1..{MAX_CANDIDATES}, "
                                                    f"got {goal.candidates}")
@@ -151,7 +157,7 @@ def request_from_goal(goal, *, defaults: GeneratorDefaults, load_mesh: Callable[
     return GenerationRequest(text=goal.text, mesh=mesh, motion=motion,
                              num_frames=int(goal.num_frames) or WINDOW_FRAMES,
                              seed=defaults.seed if goal.seed == -1 else int(goal.seed), sampler=sampler,
-                             candidates=int(goal.candidates))
+                             candidates=int(goal.candidates), support_height_m=support_height_m)
 
 
 def error_code_for(err: BaseException) -> int:
@@ -267,6 +273,7 @@ class TrajectoryFrames:
             self._object_points = [_point(p) for p in triangles]
         # the capsule body of every frame at once: a tick then only copies (no forward kinematics per frame)
         self._capsules = ros_layout.capsule_markers_at(seq, range(seq.num_frames))
+        self._support = ros_layout.support_marker(seq)  # SequenceError on a malformed one, as for other fields
 
     @property
     def num_frames(self) -> int:
@@ -309,6 +316,11 @@ class TrajectoryFrames:
             part = _marker(ros_layout.BODY_MARKER_NS, c.marker_id, c.kind, header, scale=c.scale, color=c.rgba)
             part.pose = _pose(c.position, c.quat_xyzw)
             markers.append(part)
+        if self._support is not None:  # the shelf or table the object is put on
+            c = self._support
+            support = _marker(ros_layout.SUPPORT_MARKER_NS, c.marker_id, c.kind, header, scale=c.scale, color=c.rgba)
+            support.pose = _pose(c.position, c.quat_xyzw)
+            markers.append(support)
         return MarkerArray(markers=markers)
 
 
@@ -347,6 +359,8 @@ _KEY_FIGURES = (
     ("frames_over_threshold", "frames over penetration threshold"),
     ("object_floor_penetration_max_cm", "object below floor (cm)"),
     ("foot_floor_penetration_max_cm", "feet below floor (cm)"),
+    ("object_support_penetration_max_cm", "object inside support (cm)"),
+    ("body_support_penetration_max_cm", "body inside support (cm)"),
     ("floating_frames", "floating frames"),
     ("longest_floating_run", "longest floating run (frames)"),
     ("contact_label_agreement", "contact label agreement (0..1)"),

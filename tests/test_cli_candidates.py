@@ -37,6 +37,16 @@ def test_summary_lists_every_candidate_and_the_chosen_ones_report(tmp_path, caps
             f"({followed} of 3 candidates follow it)\n  - {rule['reason']}") in printed
 
 
+@pytest.mark.parametrize("height", ["0.1", "1.5", "nan", "high"])
+def test_support_height_out_of_range_is_one_line_error(tmp_path, capsys, height):
+    with pytest.raises(SystemExit) as exit_info:  # argparse's usage error, before any model loads
+        main(["generate", "put the box on the shelf", "--object", str(BOX), "--out", str(tmp_path / "o"), *FAST,
+              "--support-height", height])
+    assert exit_info.value.code == 2
+    err = capsys.readouterr().err
+    assert "--support-height" in err and "Traceback" not in err
+
+
 def test_candidates_out_of_range_is_one_line_error(tmp_path, capsys):
     with pytest.raises(SystemExit) as exit_info:  # argparse's usage error
         main(["generate", "lift the box", "--object", str(BOX), "--out", str(tmp_path / "o"), *FAST,

@@ -71,8 +71,10 @@ def test_one_type_alone_every_heldout_object_and_generated_split_sequences(heldo
     items = plaus.heldout_plausibility_items(directory, interaction="tip_over", seed=5)
     assert len(items) == 16 and {it.kind for it in items} == {"tip_over"}
     assert items[0].text == EXTRA_PROMPTS["tip_over"].format(noun=heldout[0].obj.noun) and items[3].seed == 8
-    with pytest.raises(GenHOIError, match="no held-out prompt for 'place_at_height'"):
-        heldout_items(directory, interaction="place_at_height")
+    with pytest.raises(GenHOIError, match="no held-out prompt for 'juggle'"):
+        heldout_items(directory, interaction="juggle")
+    place = heldout_items(directory, interaction="place_at_height")  # every type has a held-out prompt now
+    assert {it.interaction for it in place} == {"place_at_height"} and "cabinet" in place[0].text
     unseen = next(s for s in TEST_SPLITS if s.name == "unseen")
     (item,) = plaus.generated_items("unseen", unseen, "tip_over", 1, seed=3)
     assert item.kind == "tip_over" and item.seed == 3 and item.set_name == "unseen"

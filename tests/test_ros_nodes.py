@@ -218,6 +218,29 @@ def test_action_round_trip_feedback_result_and_report(graph, pipeline, tmp_path)
     assert keys["request_id"] == result.trajectory.request_id and "max penetration (cm)" in keys
 
 
+def test_a_shelf_goal_sends_its_support_and_the_replay_checks_against_it(graph, pipeline, tmp_path):
+    """support_height_m reaches the finishing stage; the support travels in the trajectory's metadata, and
+    the replay node's MuJoCo check of that trajectory is the one made here with the support in the scene."""
+    from genhoi_core.geometry.support import SupportBox
+    from genhoi_core.simulation import check_plausibility
+
+    graph.generator(pipeline, tmp_path)
+    graph.replay(dynamic=False)
+    reports = graph.collect(PlausibilityReport, "/replay/report", LATCHED)
+    status, result = graph.run(_goal(_box(), text="Put the box up on the shelf.", num_frames=120,
+                                     support_height_m=0.55))
+    assert status == GoalStatus.STATUS_SUCCEEDED, result.error_message
+    seq = msg_to_sequence(result.trajectory)
+    support = SupportBox.of(seq)
+    assert support is not None and support.top_m == pytest.approx(0.55)
+    report = _wait(lambda: next((r for r in reports if r.request_id == result.trajectory.request_id), None),
+                   what="the replay node's report")
+    here = check_plausibility(seq, dynamic=False, mesh=_box())
+    assert report.verdict == here.verdict
+    assert report.object_support_penetration_max_cm == pytest.approx(here.object_support_penetration_max_cm, abs=1e-3)
+    assert report.body_support_penetration_max_cm == pytest.approx(here.body_support_penetration_max_cm, abs=1e-3)
+
+
 def test_cancel_mid_generation_then_next_goal_succeeds(graph, pipeline, tmp_path):
     graph.generator(pipeline, tmp_path)
     feedback = []
@@ -249,6 +272,8 @@ def test_bad_requests_abort_with_error_codes_and_node_keeps_serving(graph, pipel
         (_goal(object_mesh_uri=f"{tmp_path}/../{outside.name}"), Result.INVALID_MESH, ".."),
         (_goal(object_mesh_uri="escape.obj"), Result.INVALID_MESH, "outside the allowed mesh roots"),
         (_goal(_box(), candidates=17), Result.INVALID_OPTIONS, "candidates"),
+        (_goal(_box(), support_height_m=1.5), Result.INVALID_OPTIONS, "support_height_m"),
+        (_goal(_box(), support_height_m=float("nan")), Result.INVALID_OPTIONS, "support_height_m"),
         (_goal(_box(), text="   "), Result.INVALID_TEXT, "empty"),
         (_goal(_box(), sampler="euler"), Result.INVALID_OPTIONS, "sampler"),
         (_goal(_box(), num_frames=100_000), Result.INVALID_OPTIONS, "num_frames"),

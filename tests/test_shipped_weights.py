@@ -7,6 +7,7 @@ import torch
 from genhoi_core import skeleton
 from genhoi_core.data.generator import generate_sequence
 from genhoi_core.data.types import TRAINING_INTERACTIONS
+from genhoi_core.geometry.support import SupportBox
 from genhoi_core.models.anchornet import AnchorNetConfig
 from genhoi_core.pipeline import DEFAULT_WEIGHTS_DIR, GenHOIPipeline, SamplerOptions
 from genhoi_core.training.checkpoint import load_model
@@ -63,8 +64,9 @@ def test_anchornet_beats_the_mean_hand_baseline_on_unseen_objects(pipeline):
 
 def test_motion_library_retrieves_by_text(pipeline):
     library = pipeline.motion_library
-    assert library is not None and len(library) == 440  # 400 of the training data, 40 tip-overs made by name
-    assert set(library.interactions) == set(TRAINING_INTERACTIONS) | {"tip_over"}
+    # 400 of the training data, 40 tip-overs and 40 shelf placements made by name
+    assert library is not None and len(library) == 480
+    assert set(library.interactions) == set(TRAINING_INTERACTIONS) | {"tip_over", "place_at_height"}
     for query, word in (("push the table forward", "push"), ("pick up the ball with your right hand", "pick")):
         index, matched, score = library.nearest(pipeline.text_encoder.encode([query])[0])
         assert word in matched.lower() and score > 0.5
@@ -82,9 +84,15 @@ def test_motion_library_retrieves_by_text(pipeline):
     ("lift the box and put it down", 0, "lift_put_down"),
     # Before stages/tipping.py no candidate turned the box at all (0 of 4 followed the text).
     ("tip the box over onto its side", 2, "tip_over"),
+    # Before the support surface the object was never put up anywhere (no shelf in the scene).
+    ("Put the box up on the shelf.", 0, "place_at_height"),
 ])
 def test_the_shipped_box_result_is_plausible_and_does_what_the_text_says(pipeline, text, seed, interaction):
     result = pipeline.generate(text, DEFAULT_WEIGHTS_DIR.parent / "assets" / "objects" / "box.obj", seed=seed)
     assert result.report.plausible, result.report.reasons
     chosen = next(c for c in result.candidates if c.chosen)
     assert chosen.compliance.interaction == interaction and chosen.compliance.passed, chosen.compliance.reason
+    support = SupportBox.of(result.sequence)
+    assert (support is not None) == (interaction == "place_at_height")
+    if support is not None:
+        assert support.top_m == pytest.approx(0.4)  # m: the default height, the box on top of it

@@ -376,7 +376,7 @@ def test_a_type_that_lifts_the_object_raises_it_to_the_asked_height():
     assert surface_distance(asked, [skeleton.LEFT_HAND, skeleton.RIGHT_HAND])[held].min(axis=1).max() < 0.05
     assert check_plausibility(asked).plausible
     lifting = {name for name in INTERACTIONS if get_type(name).lift_min_m > 0}
-    assert lifting == {"lift_carry", "lift_put_down", "pick_place", "carry_one_hand"}
+    assert lifting == {"lift_carry", "lift_put_down", "pick_place", "carry_one_hand", "place_at_height"}
 
 
 def test_the_asked_lift_ramps_in_after_the_pick_up_and_out_before_the_put_down():

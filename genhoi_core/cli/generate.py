@@ -18,6 +18,8 @@ _OUTPUT_NAMES = frozenset({"sequence.npz", "session.mcap", "animation.gif", "sum
 _MAX_CANDIDATES = 16  # = genhoi_core.pipeline.MAX_CANDIDATES (not imported here: --help stays light)
 _MAX_THREADS = 256  # torch intra-op threads (more than any CPU here; a typo like 1000 is refused)
 _MAX_SEED = 2**63 - 1  # seeds are non-negative int64 (torch.Generator.manual_seed, numpy)
+# m; = genhoi_core.stages.finishing.DEFAULT_SUPPORT_HEIGHT_M and SUPPORT_HEIGHT_RANGE_M (--help stays light)
+_SUPPORT_HEIGHT_M, _SUPPORT_HEIGHT_RANGE_M = 0.4, (0.2, 1.0)
 
 
 def add_parser(subparsers) -> None:
@@ -57,6 +59,10 @@ def add_parser(subparsers) -> None:
                         help="skip stage 3's contact-consistent finishing (the raw ContactDM output; for ablations)")
     parser.add_argument("--no-sim", action="store_true",
                         help="skip the MuJoCo check (then best-of-N cannot choose: one candidate, unchecked)")
+    parser.add_argument("--support-height", type=_support_height, default=_SUPPORT_HEIGHT_M, metavar="M",
+                        help="height in metres of the shelf or table that a text like \"put the box on the shelf\" "
+                             f"places the object on (it is added to the scene under the object); "
+                             f"{_SUPPORT_HEIGHT_RANGE_M[0]:g}-{_SUPPORT_HEIGHT_RANGE_M[1]:g}, default {_SUPPORT_HEIGHT_M:g}")
     parser.add_argument("--threads", type=_threads, default=None, metavar="N",
                         help="torch CPU threads (default: one per candidate generated, up to the CPU count; "
                              "a single 120-frame candidate is too small to split and runs faster on one)")
@@ -134,6 +140,18 @@ _threads = _int_in(1, _MAX_THREADS)
 _seed = _int_in(0, _MAX_SEED, "2^63 - 1")
 
 
+def _support_height(text: str) -> float:
+    """An argparse type: a height in metres within _SUPPORT_HEIGHT_RANGE_M."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a number of metres, got {text!r}") from None
+    low, high = _SUPPORT_HEIGHT_RANGE_M
+    if not low <= value <= high:  # NaN fails this too
+        raise argparse.ArgumentTypeError(f"must be in [{low:g}, {high:g}] m, got {text}")
+    return value
+
+
 def _holds_only_outputs(folder: Path) -> bool:
     """True when every entry of ``folder`` is a file a previous run wrote (so --overwrite may replace it)."""
     return all(entry.name in _OUTPUT_NAMES and entry.is_file() and not entry.is_symlink()
@@ -189,7 +207,7 @@ def _run(args) -> int:
                                    num_frames=args.frames, seed=args.seed, sampler=sampler, callback=progress,
                                    candidates=1 if args.no_sim else args.candidates,
                                    finishing=not args.no_finishing,
-                                   verify_physics=not args.no_sim)
+                                   verify_physics=not args.no_sim, support_height_m=args.support_height)
         progress.close()
         seq = result.sequence
         seq.object_mesh_uri = str(Path(args.object).resolve())

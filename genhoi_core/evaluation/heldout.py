@@ -43,6 +43,7 @@ PROMPTS = {
 # built splits too): evaluated one type at a time, every held-out object with it (``interaction``).
 EXTRA_PROMPTS = {
     "tip_over": "push the {noun} over so it falls onto its side",
+    "place_at_height": "set the {noun} up on top of the cabinet",
 }
 _RANDOM_URDFS = (517, 603, 688, 742, 811, 905)  # >= 500: never in the cross-dataset split
 

@@ -209,11 +209,13 @@ def above_head() -> Rule:
 
 
 def ends_raised(min_m: float) -> Rule:
+    """The object ends at rest with its lowest point ``min_m`` or more up, and no hand holds it (put there)."""
     def rule(seq):
         end = float(lowest_point(seq)[-1])
-        ok = end >= min_m and _at_rest(seq)
+        held = bool((np.asarray(seq.contacts)[-1, :2] > 0.5).any())
+        ok = end >= min_m and _at_rest(seq) and not held
         return ComplianceCheck(ok, f"ends with its lowest point {end:.2f} m up (>= {min_m}), "
-                                   f"{'at rest' if _at_rest(seq) else 'moving'}")
+                                   f"{'at rest' if _at_rest(seq) else 'moving'}, {'held' if held else 'let go'}")
     return rule
 
 

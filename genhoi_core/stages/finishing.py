@@ -35,6 +35,8 @@ This stage turns the plan into one rigid-body story that every consumer gets:
    that tips the object over has one too, its longest held phase: the hands turn
    it over its far bottom edge until it is past balance and let go (:mod:`.tipping`).
    A kicked or tipped object is then moved by MuJoCo under the finished body.
+   A text that puts the object up on a shelf sets its last lifted phase down on a
+   support box (``metadata["support"]``) added under the object where it is let go.
 5. **Contact labels** are rewritten to the phases, the only frames where a hand
    is placed on the surface.
 
@@ -55,6 +57,7 @@ from genhoi_core.data import motion as M
 from genhoi_core.errors import GenHOIError
 from genhoi_core.geometry.grid_sdf import GridSDF, grid_sdf_of
 from genhoi_core.geometry.rest_pose import RestGeometry, rest_geometry
+from genhoi_core.geometry.support import METADATA_KEY as SUPPORT_KEY, SupportBox
 from genhoi_core.sequence import HOISequence
 from genhoi_core.stages import foot_drive, tipping
 from genhoi_core.text.sides import SIDES, named_side
@@ -83,6 +86,11 @@ _MIN_HEAD_ABOVE_PELVIS = 0.02  # m; the head joint is kept at least this far abo
 _HAND_FLOOR_CLEARANCE = 0.05  # m; a hand joint not on the object is kept at least this high (the hand capsule)
 _HAND_OBJECT_CLEARANCE = 0.005  # m; a hand not (yet) holding the object keeps its capsule this far outside it
 _SET_DOWN_HEIGHT = 0.05  # m; a hand-carried object this close to its resting height is set down, not dropped
+DEFAULT_SUPPORT_HEIGHT_M = 0.4  # m; top of the support a "put it on the shelf" text sets the object on
+SUPPORT_HEIGHT_RANGE_M = (0.2, 1.0)  # m; the support heights finishing accepts (the arms reach from standing)
+_SUPPORT_MARGIN = 0.03  # m; the support reaches this far past the placed object's footprint
+_LET_GO_FRAMES = 10  # frames; a support placement ends at least this long before the sequence does
+_SUPPORT_CLEARANCE = 0.05  # m; the carried object's lowest point stays this far over the support's top until set down
 _MAX_CARRY_SHIFT = 0.05  # m; a carried object moves at most this far to where its hand holds it
 _CLEAR_ITERATIONS = 4  # steps that move an object placed at the hands out of their way
 _UNFOLD_WINDOW = 9  # frames; the trunk correction's smooth envelope
@@ -214,6 +222,11 @@ class MeshGeometry:
     sdf: GridSDF
     com: np.ndarray  # (3,) m, mesh frame: the MuJoCo check's centre of mass of the object
     inertia: np.ndarray  # (3, 3) m^2, mesh frame: its inertia about the centre of mass per kg
+
+    @property
+    def footprint_radius(self) -> float:
+        """Farthest a vertex is from the mesh origin (m): a bound on its footprint's reach in any pose."""
+        return float(np.linalg.norm(np.asarray(self.tmesh.vertices), axis=1).max())
 
 
 def mesh_geometry(mesh) -> MeshGeometry:
@@ -415,6 +428,36 @@ def _keep_reaching_hands_out(sdf: GridSDF, limbs, joints, global_rot, root, offs
             break
 
 
+def _keep_free_hands_over_support(support: SupportBox, limbs, joints, global_rot, root, offsets, hand_target,
+                                  hand_rot, weight, holding) -> None:
+    """A hand that does not hold the object (``holding`` (T, 2) False: letting go of it, or free) is moved out
+    of the support box through its nearest face, in place, as :func:`_keep_reaching_hands_out` moves it out of
+    the object: the motion let go of an object on a lower shelf, or on the floor. The push is a smooth
+    envelope over 9 frames."""
+    radius = body.capsule_radii()
+    for _ in range(_CLEARANCE_ITERATIONS):
+        _, posed, arm_rot = solve_arms(limbs, joints, global_rot, root, hand_target, hand_rot, weight)
+        axes = _capsule_axes(posed, arm_rot, offsets)
+        any_moved = False
+        for k, parts in enumerate(_ARM_PARTS):
+            hand_part = parts[2]
+            distance = support.signed_distance(axes[:, hand_part])  # (T, S) m
+            deepest = axes[np.arange(len(axes)), hand_part, np.argmin(distance, axis=1)]  # (T, 3)
+            gap = distance.min(axis=1) - radius[hand_part]
+            free = ~holding[:, k]
+            push = _smooth_max(np.where(free, np.maximum(0.0, _HAND_OBJECT_CLEARANCE - gap), 0.0), 9)
+            moved = (push > 0.0) & free
+            if not moved.any():
+                continue
+            normal = support.outward_normal(deepest)
+            hand_target[moved, k] = posed[moved, _HANDS[k]] + push[moved, None] * normal[moved]
+            hand_rot[moved, k] = arm_rot[moved, _WRISTS[k]]
+            weight[moved, k] = 1.0
+            any_moved = True
+        if not any_moved:
+            break
+
+
 def _running_median(values: np.ndarray, window: int = _PATH_MEDIAN_FRAMES) -> np.ndarray:
     """Median over ``window`` frames (edges held) along the first axis."""
     half = window // 2
@@ -551,8 +594,9 @@ def _flattened_grip(limbs, hands, grip_local: np.ndarray, normal_local: np.ndarr
 
 
 def _arm_fit(sdf, limbs, joints, global_rot, root, local_rot, offsets, hand_target, hand_rot, weight, targets,
-             hands, obj_pos, obj_rot, max_reach_error: float) -> tuple[bool, float]:
-    """How a phase's arms fit ``targets``: (reachable, deepest arm capsule inside the object in m).
+             hands, obj_pos, obj_rot, max_reach_error: float, support: SupportBox | None = None) -> tuple[bool, float]:
+    """How a phase's arms fit ``targets``: (reachable, deepest arm capsule inside the object, or inside the
+    ``support`` the object is set on, in m).
 
     Reachable: the hand joints come within ``max_reach_error`` of their targets in at least four
     fifths of the held frames (the rule by which ``finish`` gives up a phase's object path).
@@ -568,6 +612,8 @@ def _arm_fit(sdf, limbs, joints, global_rot, root, local_rot, offsets, hand_targ
     held = np.clip(idx, idx[w >= 1].min(), idx[w >= 1].max())  # the object rests at the phase's ends
     in_object = np.einsum("tji,tpsj->tpsi", obj_rot[held], axes - obj_pos[held, None, None])
     depth = body.capsule_radii()[None, :, None] - sdf(in_object)
+    if support is not None:  # a grasp low on the object puts the hands into the shelf it is set on
+        depth = np.maximum(depth, body.capsule_radii()[None, :, None] - support.signed_distance(axes))
     parts = [p for k in hands for p in _ARM_PARTS[k]]
     return reachable, float(depth[:, parts].max())
 
@@ -578,9 +624,18 @@ def _rz(angle: np.ndarray) -> np.ndarray:
     return M.rot_z(np.asarray(angle, np.float64))
 
 
+def check_support_height(height_m) -> float:
+    """``height_m`` as a float if it is a support height in SUPPORT_HEIGHT_RANGE_M (m), else FinishingError."""
+    low, high = SUPPORT_HEIGHT_RANGE_M
+    if isinstance(height_m, bool) or not isinstance(height_m, (int, float, np.floating)) \
+            or not low <= height_m <= high:
+        raise FinishingError(f"support_height_m must be in [{low:g}, {high:g}] m, got {height_m!r}")
+    return float(height_m)
+
+
 def finish(seq: HOISequence, mesh=None, *, config: FinishingConfig | None = None,
            foot_contact=None, kick_motion: HOISequence | None = None, rigid_contacts: bool = True,
-           interaction: str | None = None) -> HOISequence:
+           interaction: str | None = None, support_height_m: float = DEFAULT_SUPPORT_HEIGHT_M) -> HOISequence:
     """The finished, contact-consistent version of ``seq`` (see the module docstring).
 
     A held object first takes ContactDM's own path (its placement, lift and turn), with the grasp
@@ -608,11 +663,16 @@ def finish(seq: HOISequence, mesh=None, *, config: FinishingConfig | None = None
     high, where ContactDM's path stays lower (ramped in and out over ``_LIFT_RAMP_FRAMES``). A type that
     tips it over (``InteractionType.tips_over``) has its longest held phase turn it over a bottom edge
     until it is past balance, and MuJoCo lays it down (:func:`_tip_over`, like a kick: ``rigid_contacts``).
+    A type that puts it up on a support (``InteractionType.places_on_support``: onto a shelf) has its last
+    lifted phase carry it over a box ``support_height_m`` high and set it down on top (:func:`_placed_on_support`);
+    the box is the scene's support (``metadata["support"]``, :class:`~genhoi_core.geometry.support.SupportBox`),
+    standing under the object where the hands let go, and the body steps back out of it.
     """
     from genhoi_core.data.types import get_type
 
     config = config or FinishingConfig()
     kind = get_type(interaction) if interaction is not None else None
+    support_top = check_support_height(support_height_m) if kind is not None and kind.places_on_support else 0.0
     mesh = mesh if mesh is not None else seq.object_mesh
     if mesh is None:
         raise FinishingError("finishing needs the object mesh (sequence.object_mesh is None)")
@@ -623,7 +683,7 @@ def finish(seq: HOISequence, mesh=None, *, config: FinishingConfig | None = None
     dropped, modes, waits = [], {}, {}
     reached_wait, settled = {}, set()  # phase start -> the longest wait its grasp was reached with; waits kept
     for _ in range(_MAX_REFINISH):
-        finished, unreachable, late = _finish_once(seq, mesh, config, modes, drive, kind, waits)
+        finished, unreachable, late = _finish_once(seq, mesh, config, modes, drive, kind, waits, support_top)
         late = {start: n for start, n in late.items() if start not in settled}
         if not unreachable and not late:
             break
@@ -704,7 +764,8 @@ def _kick_path(joints, global_rot, offsets, geometry: "MeshGeometry", net_yaw, d
 
 
 def _finish_once(seq: HOISequence, mesh, config: FinishingConfig, modes: dict[int, str],
-                 drive: foot_drive.FootDrive | None = None, kind=None, waits: dict[int, int] | None = None):
+                 drive: foot_drive.FootDrive | None = None, kind=None, waits: dict[int, int] | None = None,
+                 support_top: float = 0.0):
     """One finishing pass: (sequence, phases the arms cannot reach, {phase start: frames} for phases
     whose hands reach their grasp only that many frames in, later than ``waits`` lets the object wait).
 
@@ -712,7 +773,8 @@ def _finish_once(seq: HOISequence, mesh, config: FinishingConfig, modes: dict[in
     ``waits``: phase start -> frames the object rests where the phase finds it before it follows its
     path (the path is then played in the frames left), so it never moves before the hand is on it;
     0: the phase does not wait (waiting made it unreachable). ``kind``: the text's InteractionType (None:
-    not known), whose rules :func:`finish` describes.
+    not known), whose rules :func:`finish` describes. ``support_top``: the height (m) of the support the
+    last lifted phase sets the object on (0: none, the floor).
     """
     waits = waits or {}
     stays_on_floor = kind is not None and kind.stays_on_floor
@@ -765,7 +827,13 @@ def _finish_once(seq: HOISequence, mesh, config: FinishingConfig, modes: dict[in
     for phase in phases:
         phase.mode = modes.get(phase.start, "object") if phase.hands else phase.mode
         phase.lifts = _phase_lifts(phase, net_path, lift_asked, stays_on_floor, config)
-    phases = _held_until_set_down(phases, hands_now[:, :, 2])
+    placing = _placing_phase(phases) if support_top > 0.0 else None
+    phases = _held_until_set_down(phases, hands_now[:, :, 2], placing, support_top)
+    if placing is not None:  # nothing touches the object once it is up on the support
+        placing = _placing_phase(phases)  # the same one, or the earlier phase it was joined to
+        phases = phases[:phases.index(placing) + 1]
+        # ... and the hands let go of it there: a motion that holds on to the end still puts it down
+        placing.stop = max(placing.start + config.min_phase_frames, min(placing.stop, T - _LET_GO_FRAMES))
     if kind is not None and kind.tips_over:
         phases = _tip_phase(phases)
     cursor = 0
@@ -823,7 +891,14 @@ def _finish_once(seq: HOISequence, mesh, config: FinishingConfig, modes: dict[in
             rel = _rz(-heading[s]) @ (start_pos - origin[s])
             follow = origin[s:e] + np.einsum("tij,j->ti", _rz(heading[s:e]), rel)
             yaw_t = yaw0 + (heading[s:e] - heading[s])
-        if phase.lifts:
+        if phase is placing and e < T:
+            follow[:, 2] = _placed_on_support(follow[:, 2], upright_z, support_top)
+            # the box goes under the object where it is let go: not where it stood when the hands took it
+            start_half = _footprint_half_extents(tmesh.vertices @ (_rz(yaw0) @ rest.tilt).T)
+            follow[:, :2] = _placed_at_least(follow[:, :2], _support_clearing_move(
+                follow[:, :2], start_half, geometry.footprint_radius + _SUPPORT_MARGIN, heading[e - 1]),
+                heading[e - 1])
+        elif phase.lifts:
             z = follow[:, 2]
             if e < T:  # it is put down again: end on the floor, correction spread over the phase
                 u = M.smoothstep(np.linspace(0.0, 1.0, e - s))
@@ -841,7 +916,7 @@ def _finish_once(seq: HOISequence, mesh, config: FinishingConfig, modes: dict[in
         cursor = e
     if phases:
         obj_pos[cursor:] = obj_pos[cursor - 1]
-        obj_pos[cursor:, 2] = upright_z
+        obj_pos[cursor:, 2] = upright_z + (support_top if placing is not None and cursor < T else 0.0)
         obj_yaw[cursor:] = obj_yaw[cursor - 1]
     # The hands follow the object (the arms are solved onto it below), so its path may be smoothed: the
     # start and stop of each carry become a short ramp instead of a velocity step, and hand jitter is gone.
@@ -857,6 +932,10 @@ def _finish_once(seq: HOISequence, mesh, config: FinishingConfig, modes: dict[in
     for phase in phases:
         if phase.mode == "tip":
             _tip_over(phase, waits.get(phase.start, 0), obj_pos, obj_rot, root, geometry, seq.fps)
+    support = None
+    if placing is not None and placing.stop < T:  # the box under the object where the hands let it go
+        footprint = tmesh.vertices @ obj_rot[placing.stop].T + obj_pos[placing.stop]
+        support = SupportBox.under(footprint[:, :2], support_top, _SUPPORT_MARGIN)
 
     for phase, start_pos in zip(phases, starts):
         if not phase.hands:  # a foot drives it: the feet keep their own motion
@@ -898,7 +977,8 @@ def _finish_once(seq: HOISequence, mesh, config: FinishingConfig, modes: dict[in
             targets = _arm_targets(limbs, joints, s, e, T, hands, grasp_local, normal_local, obj_pos, obj_rot,
                                    config, grip_local)
             reachable, depth = _arm_fit(sdf, limbs, joints, global_rot, root, local_rot, offsets, hand_target,
-                                        hand_rot, weight, targets, hands, obj_pos, obj_rot, config.max_reach_error)
+                                        hand_rot, weight, targets, hands, obj_pos, obj_rot, config.max_reach_error,
+                                        support if phase is placing else None)
             rank = (not reachable, depth)  # reachable first, then shallower by more than 0.1 mm
             if best is None or (rank[0], depth + 1e-4) < best[0]:
                 best = (rank, grasp_local, normal_local, targets)
@@ -924,17 +1004,23 @@ def _finish_once(seq: HOISequence, mesh, config: FinishingConfig, modes: dict[in
     # 4. Arms onto the grasps; the body steps back wherever it would be inside the object.
     _keep_reaching_hands_out(sdf, limbs, joints, global_rot, root, offsets, hand_target, hand_rot, weight,
                              obj_pos, obj_rot)
+    if support is not None:
+        _keep_free_hands_over_support(support, limbs, joints, global_rot, root, offsets, hand_target, hand_rot,
+                                      weight, labels > 0.0)
     own_rot = local_rot
     for _ in range(_CLEARANCE_ITERATIONS):
         joints, global_rot = _pose(root, own_rot, offsets)
         local_rot, joints, arm_rot = solve_arms(limbs, joints, global_rot, root, hand_target, hand_rot, weight)
         depth = _body_depth(sdf, joints, arm_rot, offsets, obj_pos, obj_rot, weight)
-        if depth.max() <= 0.0:
+        in_support = _support_depth(support, joints, arm_rot, offsets)
+        if depth.max() <= 0.0 and in_support.max() <= 0.0:
             break
-        away = (root - obj_pos) * np.array([1.0, 1.0, 0.0])
-        away = M.normalize(away + np.array([1e-9, 0.0, 0.0]))
-        need = _smooth_max(np.where(depth > 0, depth + _CLEARANCE, 0.0), 2 * config.reach_frames + 1)
-        root = root + away * need[:, None]
+        for inside, centre in ((depth, obj_pos), (in_support, None if support is None else support.center)):
+            if inside.max() <= 0.0:
+                continue
+            away = M.normalize((root - centre) * np.array([1.0, 1.0, 0.0]) + np.array([1e-9, 0.0, 0.0]))
+            need = _smooth_max(np.where(inside > 0, inside + _CLEARANCE, 0.0), 2 * config.reach_frames + 1)
+            root = root + away * need[:, None]
     else:
         joints, global_rot = _pose(root, own_rot, offsets)
         local_rot, joints, _ = solve_arms(limbs, joints, global_rot, root, hand_target, hand_rot, weight)
@@ -957,6 +1043,8 @@ def _finish_once(seq: HOISequence, mesh, config: FinishingConfig, modes: dict[in
     contacts[:, :2] = labels
     metadata = dict(seq.metadata)
     metadata["finishing"] = {"phases": [p.to_dict() for p in phases]}
+    if support is not None:
+        metadata[SUPPORT_KEY] = support.to_metadata()
     return HOISequence.from_local_rotations(
         root_pos=root, local_rot=local_rot, object_pos=obj_pos, object_rot=obj_rot, contacts=contacts,
         rest_offsets=offsets, fps=seq.fps, text=seq.text, object_mesh=seq.object_mesh,
@@ -1073,18 +1161,22 @@ def _phase_lifts(phase: ContactPhase, net_path: np.ndarray, lift_asked: float, s
     return bool(rise >= config.lift_min_rise or (lift_asked > 0.0 and phase.hands))
 
 
-def _held_until_set_down(phases: list[ContactPhase], hand_z: np.ndarray) -> list[ContactPhase]:
+def _held_until_set_down(phases: list[ContactPhase], hand_z: np.ndarray, placing: ContactPhase | None = None,
+                         support_top: float = 0.0) -> list[ContactPhase]:
     """``phases`` with each phase that carries the object aloft in the hands' frame (mode "hands",
     lifting) let go only where its hands (``hand_z`` (T, 2), metres) have set it down: ContactDM's
     label may end with the hand still up. Such a phase ends at :func:`_set_down_stop`; when the
     next held phase begins first, the two are one (a gap in the labels with the object in the air
-    is not a release: it would fall)."""
+    is not a release: it would fall). ``placing``, the phase that sets the object on a support
+    ``support_top`` high, is let go where its hands are down to that height; it takes in the phases
+    after it instead of being joined to them (the object is not on the floor again)."""
     def aloft(phase):
         return phase.mode == "hands" and phase.lifts and bool(phase.hands)
 
     def raised(phase):
         hands = list(phase.hands)
-        return hand_z[:, hands].mean(axis=1) - hand_z[phase.start, hands].mean()
+        rise = hand_z[:, hands].mean(axis=1) - hand_z[phase.start, hands].mean()
+        return rise - support_top if phase is placing else rise
 
     joined: list[ContactPhase] = []
     for phase in phases:
@@ -1100,6 +1192,51 @@ def _held_until_set_down(phases: list[ContactPhase], hand_z: np.ndarray) -> list
             limit = joined[i + 1].start if i + 1 < len(joined) else len(hand_z)
             phase.stop = _set_down_stop(raised(phase), phase.stop, limit) or phase.stop
     return joined
+
+
+def _placing_phase(phases: list[ContactPhase]) -> ContactPhase | None:
+    """The phase that puts the object up on the support: the last one the hands lift it in."""
+    lifted = [p for p in phases if p.hands and p.lifts and p.mode in ("object", "hands")]
+    return lifted[-1] if lifted else None
+
+
+def _footprint_half_extents(vertices_world: np.ndarray) -> np.ndarray:
+    """(2,) half the width of the axis-aligned box around points' horizontal positions (m)."""
+    xy = vertices_world[:, :2]
+    return (xy.max(axis=0) - xy.min(axis=0)) / 2.0
+
+
+def _support_clearing_move(path_xy: np.ndarray, start_half: np.ndarray, support_reach: float,
+                           heading: float) -> float:
+    """How far (m) a phase must set the object down from where it took it for the support box under it
+    (within ``support_reach`` of the object's origin on each axis) to miss the box around its starting
+    footprint (``start_half``), moving along its own displacement (ahead of the body, ``heading``, where
+    it has none) as :func:`_placed_at_least` moves it: the first axis along which the two boxes part."""
+    shift = path_xy[-1] - path_xy[0]
+    moved = float(np.linalg.norm(shift))
+    direction = shift / moved if moved > 1e-3 else np.array([np.cos(heading), np.sin(heading)])
+    needed = (start_half + support_reach + _SUPPORT_CLEARANCE) / np.maximum(np.abs(direction), 1e-6)
+    return float(needed.min())
+
+
+def _placed_on_support(z: np.ndarray, upright_z: float, support_top: float) -> np.ndarray:
+    """(n,) the height (m) of the object's origin over a phase that sets it on a support ``support_top``
+    high: its own path ``z`` ending on the top (the correction spread over the phase, as a put-down on the
+    floor), never below ``_SUPPORT_CLEARANCE`` over the top once lifted (it comes in above the box, and
+    down onto it only over the last frames), never below its resting height on the floor."""
+    n = len(z)
+    on_top = upright_z + support_top
+    z = z + (on_top - z[-1]) * M.smoothstep(np.linspace(0.0, 1.0, n))
+    over = support_top * _lift_envelope(n, put_down=False) + _SUPPORT_CLEARANCE * _lift_envelope(n, put_down=True)
+    return np.maximum(z, upright_z + over)
+
+
+def _support_depth(support: SupportBox | None, joints, global_rot, offsets) -> np.ndarray:
+    """(T,) deepest body capsule inside the support box (m, <= 0 when clear; zeros without one)."""
+    if support is None:
+        return np.zeros(len(joints))
+    axes = _capsule_axes(joints, global_rot, offsets)
+    return (body.capsule_radii()[None, :, None] - support.signed_distance(axes)).max(axis=(1, 2))
 
 
 def _waiting(path: np.ndarray, wait: int) -> np.ndarray:
