@@ -39,7 +39,7 @@ from genhoi_core.sequence import HOISequence
 from genhoi_core.stages import keyframes as stage1
 from genhoi_core.stages import densify as stage2
 from genhoi_core.stages import finishing as stage3
-from genhoi_core.stages import verify
+from genhoi_core.stages import placing, verify
 from genhoi_core.stages.densify import WINDOW_OVERLAP, GenerationCancelled
 from genhoi_core.text import make_text_encoder, validate_text
 from genhoi_core.text.sides import named_side
@@ -182,7 +182,7 @@ class GenHOIPipeline:
                  num_frames: int = rep.WINDOW_FRAMES, seed: int = 0, sampler: SamplerOptions | None = None,
                  callback: ProgressFn | None = None, keyframe_object_poses: np.ndarray | None = None,
                  candidates: int = DEFAULT_CANDIDATES, finishing: bool = True, verify_physics: bool = True,
-                 support_height_m: float = stage3.DEFAULT_SUPPORT_HEIGHT_M) -> GenerationResult:
+                 support_height_m: float = placing.DEFAULT_SUPPORT_HEIGHT_M) -> GenerationResult:
         """Generate one interaction, the best of ``candidates``.
 
         Args:
@@ -216,7 +216,7 @@ class GenHOIPipeline:
             raise OptionsError(f"num_frames must be an integer in [1, {MAX_FRAMES}], got {num_frames!r}")
         num_frames = int(num_frames)
         count = _checked_candidates(candidates)
-        stage3.check_support_height(support_height_m)
+        placing.check_support_height(support_height_m)
         mesh = mesh if isinstance(mesh, ObjectMesh) else ObjectMesh.load(mesh)
         mesh, _ = mesh.canonicalised()
         geometry = self.geometry.get(mesh)

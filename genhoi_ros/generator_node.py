@@ -57,7 +57,7 @@ from genhoi_core.export.ros_layout import DEFAULT_MARKER_MAX_FACES
 from genhoi_core.geometry.mesh import DEFAULT_MAX_FACES, ObjectMesh
 from genhoi_core.pipeline import GenerationCancelled, GenHOIPipeline, MAX_SAMPLER_STEPS
 from genhoi_core.representation import WINDOW_FRAMES
-from genhoi_core.stages.finishing import DEFAULT_SUPPORT_HEIGHT_M, SUPPORT_HEIGHT_RANGE_M
+from genhoi_core.stages.placing import DEFAULT_SUPPORT_HEIGHT_M, SUPPORT_HEIGHT_RANGE_M
 from genhoi_ros import mesh_uri
 from genhoi_ros import message_builders as mb
 from genhoi_ros import node_utils, standard_msgs

@@ -45,7 +45,7 @@ from genhoi_core.models.guidance import GuidanceConfig
 from genhoi_core.pipeline import GenerationCancelled, SamplerOptions
 from genhoi_core.representation import WINDOW_FRAMES
 from genhoi_core.sequence import HOISequence
-from genhoi_core.stages.finishing import check_support_height, DEFAULT_SUPPORT_HEIGHT_M
+from genhoi_core.stages.placing import check_support_height, DEFAULT_SUPPORT_HEIGHT_M
 from genhoi_core.text.validation import TextError
 from genhoi_ros.conversions import msg_to_mesh, msg_to_sequence
 

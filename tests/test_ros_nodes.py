@@ -219,8 +219,11 @@ def test_action_round_trip_feedback_result_and_report(graph, pipeline, tmp_path)
 
 
 def test_a_shelf_goal_sends_its_support_and_the_replay_checks_against_it(graph, pipeline, tmp_path):
-    """support_height_m reaches the finishing stage; the support travels in the trajectory's metadata, and
-    the replay node's MuJoCo check of that trajectory is the one made here with the support in the scene."""
+    """A goal's support_height_m reaches the finishing stage and the replay node checks against the support.
+
+    The support travels in the trajectory's metadata, and the replay node's MuJoCo check of that
+    trajectory is the one made here with the support in the scene.
+    """
     from genhoi_core.geometry.support import SupportBox
     from genhoi_core.simulation import check_plausibility
 

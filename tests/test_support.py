@@ -13,7 +13,8 @@ from genhoi_core.geometry.support import SupportBox
 from genhoi_core.metrics.compliance import lowest_point, text_compliance
 from genhoi_core.simulation import check_plausibility
 from genhoi_core.simulation import model as sim_model
-from genhoi_core.stages.finishing import FinishingError, finish
+from genhoi_core.stages.finishing import finish
+from genhoi_core.stages.placing import PlacingError
 
 # Seen-split place_at_height seeds: 601 lets go at frame 84 (the object then rests on the support for
 # 35 frames, longer than the check's 10-frame floating limit); 600 lets go at frame 112.
@@ -108,7 +109,7 @@ def test_finishing_sets_the_object_on_a_support_of_the_asked_height(placed_truth
     assert report.plausible, report.reasons
     assert report.body_support_penetration_max_cm < 0.5
     assert not check_plausibility(_without_support(out)).plausible
-    with pytest.raises(FinishingError, match="support_height_m"):
+    with pytest.raises(PlacingError, match="support_height_m"):
         finish(plain, interaction="place_at_height", support_height_m=1.5)
 
 
@@ -136,3 +137,44 @@ def test_the_support_is_drawn_and_sent_as_a_marker(placed_truth, tmp_path):
     shade = with_box[changed] / np.maximum(with_box[changed].max(axis=-1, keepdims=True), 1e-3)
     hue = np.asarray(ros_layout.SUPPORT_RGBA[:3]) / max(ros_layout.SUPPORT_RGBA[:3])
     assert np.median(np.abs(shade - hue).max(axis=-1)) < 0.05  # ... in the support's colour, shaded
+
+
+def test_the_placed_path_comes_in_over_the_top_and_ends_on_it():
+    from genhoi_core.stages import placing
+    from genhoi_core.stages.finishing import _lift_envelope
+
+    n, upright, top = 60, 0.2, 0.45
+    z = np.full(n, upright)  # ContactDM's path never lifts it
+    path = placing.path_height(z, upright, top, _lift_envelope(n, put_down=False), _lift_envelope(n, put_down=True))
+    assert path[0] == pytest.approx(upright) and path[-1] == pytest.approx(upright + top)
+    middle = slice(n // 3, 2 * n // 3)
+    assert path[middle].min() >= upright + top + placing.CLEARANCE - 1e-9  # metres: over the box, clear of it
+
+
+def test_the_set_down_moves_far_enough_for_the_box_to_miss_the_start():
+    from genhoi_core.stages import placing
+
+    # A 0.4 m wide object (half 0.2) moved along x: the box under it (0.25 reach) parts from the start box
+    # at 0.2 + 0.25 + the clearance; moved diagonally, along whichever axis parts first.
+    straight = np.array([[0.0, 0.0], [0.1, 0.0]])
+    assert placing.clearing_move(straight, np.array([0.2, 0.2]), 0.25, 0.0) == pytest.approx(0.5)
+    diagonal = np.array([[0.0, 0.0], [0.1, 0.1]])
+    assert placing.clearing_move(diagonal, np.array([0.2, 0.2]), 0.25, 0.0) == pytest.approx(0.5 * np.sqrt(2))
+    standing = np.zeros((2, 2))  # no displacement: ahead of the body (heading +y)
+    assert placing.clearing_move(standing, np.array([0.3, 0.1]), 0.25, np.pi / 2) == pytest.approx(0.4)
+
+
+@pytest.mark.parametrize("height", [0.1, 1.5, float("nan"), True, "0.4"])
+def test_a_support_height_outside_the_range_is_refused(height):
+    from genhoi_core.stages.placing import check_support_height
+
+    with pytest.raises(PlacingError, match=r"\[0.2, 1\] m"):
+        check_support_height(height)
+
+
+def test_the_cli_states_the_placing_defaults():
+    from genhoi_core.cli import generate as cli_generate
+    from genhoi_core.stages import placing
+
+    assert cli_generate._SUPPORT_HEIGHT_M == placing.DEFAULT_SUPPORT_HEIGHT_M
+    assert cli_generate._SUPPORT_HEIGHT_RANGE_M == placing.SUPPORT_HEIGHT_RANGE_M

@@ -18,7 +18,7 @@ _OUTPUT_NAMES = frozenset({"sequence.npz", "session.mcap", "animation.gif", "sum
 _MAX_CANDIDATES = 16  # = genhoi_core.pipeline.MAX_CANDIDATES (not imported here: --help stays light)
 _MAX_THREADS = 256  # torch intra-op threads (more than any CPU here; a typo like 1000 is refused)
 _MAX_SEED = 2**63 - 1  # seeds are non-negative int64 (torch.Generator.manual_seed, numpy)
-# m; = genhoi_core.stages.finishing.DEFAULT_SUPPORT_HEIGHT_M and SUPPORT_HEIGHT_RANGE_M (--help stays light)
+# m; = genhoi_core.stages.placing.DEFAULT_SUPPORT_HEIGHT_M and SUPPORT_HEIGHT_RANGE_M (--help stays light)
 _SUPPORT_HEIGHT_M, _SUPPORT_HEIGHT_RANGE_M = 0.4, (0.2, 1.0)
 
 

@@ -59,7 +59,7 @@ from genhoi_core.geometry.grid_sdf import GridSDF, grid_sdf_of
 from genhoi_core.geometry.rest_pose import RestGeometry, rest_geometry
 from genhoi_core.geometry.support import METADATA_KEY as SUPPORT_KEY, SupportBox
 from genhoi_core.sequence import HOISequence
-from genhoi_core.stages import foot_drive, tipping
+from genhoi_core.stages import foot_drive, placing, tipping
 from genhoi_core.text.sides import SIDES, named_side
 
 LABEL_THRESHOLD = 0.5  # a contact probability above this is a contact
@@ -86,11 +86,6 @@ _MIN_HEAD_ABOVE_PELVIS = 0.02  # m; the head joint is kept at least this far abo
 _HAND_FLOOR_CLEARANCE = 0.05  # m; a hand joint not on the object is kept at least this high (the hand capsule)
 _HAND_OBJECT_CLEARANCE = 0.005  # m; a hand not (yet) holding the object keeps its capsule this far outside it
 _SET_DOWN_HEIGHT = 0.05  # m; a hand-carried object this close to its resting height is set down, not dropped
-DEFAULT_SUPPORT_HEIGHT_M = 0.4  # m; top of the support a "put it on the shelf" text sets the object on
-SUPPORT_HEIGHT_RANGE_M = (0.2, 1.0)  # m; the support heights finishing accepts (the arms reach from standing)
-_SUPPORT_MARGIN = 0.03  # m; the support reaches this far past the placed object's footprint
-_LET_GO_FRAMES = 10  # frames; a support placement ends at least this long before the sequence does
-_SUPPORT_CLEARANCE = 0.05  # m; the carried object's lowest point stays this far over the support's top until set down
 _MAX_CARRY_SHIFT = 0.05  # m; a carried object moves at most this far to where its hand holds it
 _CLEAR_ITERATIONS = 4  # steps that move an object placed at the hands out of their way
 _UNFOLD_WINDOW = 9  # frames; the trunk correction's smooth envelope
@@ -624,18 +619,9 @@ def _rz(angle: np.ndarray) -> np.ndarray:
     return M.rot_z(np.asarray(angle, np.float64))
 
 
-def check_support_height(height_m) -> float:
-    """``height_m`` as a float if it is a support height in SUPPORT_HEIGHT_RANGE_M (m), else FinishingError."""
-    low, high = SUPPORT_HEIGHT_RANGE_M
-    if isinstance(height_m, bool) or not isinstance(height_m, (int, float, np.floating)) \
-            or not low <= height_m <= high:
-        raise FinishingError(f"support_height_m must be in [{low:g}, {high:g}] m, got {height_m!r}")
-    return float(height_m)
-
-
 def finish(seq: HOISequence, mesh=None, *, config: FinishingConfig | None = None,
            foot_contact=None, kick_motion: HOISequence | None = None, rigid_contacts: bool = True,
-           interaction: str | None = None, support_height_m: float = DEFAULT_SUPPORT_HEIGHT_M) -> HOISequence:
+           interaction: str | None = None, support_height_m: float = placing.DEFAULT_SUPPORT_HEIGHT_M) -> HOISequence:
     """The finished, contact-consistent version of ``seq`` (see the module docstring).
 
     A held object first takes ContactDM's own path (its placement, lift and turn), with the grasp
@@ -664,7 +650,7 @@ def finish(seq: HOISequence, mesh=None, *, config: FinishingConfig | None = None
     tips it over (``InteractionType.tips_over``) has its longest held phase turn it over a bottom edge
     until it is past balance, and MuJoCo lays it down (:func:`_tip_over`, like a kick: ``rigid_contacts``).
     A type that puts it up on a support (``InteractionType.places_on_support``: onto a shelf) has its last
-    lifted phase carry it over a box ``support_height_m`` high and set it down on top (:func:`_placed_on_support`);
+    lifted phase carry it over a box ``support_height_m`` high and set it down on top (:mod:`.placing`);
     the box is the scene's support (``metadata["support"]``, :class:`~genhoi_core.geometry.support.SupportBox`),
     standing under the object where the hands let go, and the body steps back out of it.
     """
@@ -672,7 +658,8 @@ def finish(seq: HOISequence, mesh=None, *, config: FinishingConfig | None = None
 
     config = config or FinishingConfig()
     kind = get_type(interaction) if interaction is not None else None
-    support_top = check_support_height(support_height_m) if kind is not None and kind.places_on_support else 0.0
+    support_top = (placing.check_support_height(support_height_m) if kind is not None and kind.places_on_support
+                   else 0.0)
     mesh = mesh if mesh is not None else seq.object_mesh
     if mesh is None:
         raise FinishingError("finishing needs the object mesh (sequence.object_mesh is None)")
@@ -827,13 +814,14 @@ def _finish_once(seq: HOISequence, mesh, config: FinishingConfig, modes: dict[in
     for phase in phases:
         phase.mode = modes.get(phase.start, "object") if phase.hands else phase.mode
         phase.lifts = _phase_lifts(phase, net_path, lift_asked, stays_on_floor, config)
-    placing = _placing_phase(phases) if support_top > 0.0 else None
-    phases = _held_until_set_down(phases, hands_now[:, :, 2], placing, support_top)
-    if placing is not None:  # nothing touches the object once it is up on the support
-        placing = _placing_phase(phases)  # the same one, or the earlier phase it was joined to
-        phases = phases[:phases.index(placing) + 1]
+    placement = _placing_phase(phases) if support_top > 0.0 else None
+    phases = _held_until_set_down(phases, hands_now[:, :, 2], placement, support_top)
+    if placement is not None:  # nothing touches the object once it is up on the support
+        placement = _placing_phase(phases)  # the same one, or the earlier phase it was joined to
+        phases = phases[:phases.index(placement) + 1]
         # ... and the hands let go of it there: a motion that holds on to the end still puts it down
-        placing.stop = max(placing.start + config.min_phase_frames, min(placing.stop, T - _LET_GO_FRAMES))
+        placement.stop = max(placement.start + config.min_phase_frames,
+                             min(placement.stop, T - placing.LET_GO_FRAMES))
     if kind is not None and kind.tips_over:
         phases = _tip_phase(phases)
     cursor = 0
@@ -891,12 +879,14 @@ def _finish_once(seq: HOISequence, mesh, config: FinishingConfig, modes: dict[in
             rel = _rz(-heading[s]) @ (start_pos - origin[s])
             follow = origin[s:e] + np.einsum("tij,j->ti", _rz(heading[s:e]), rel)
             yaw_t = yaw0 + (heading[s:e] - heading[s])
-        if phase is placing and e < T:
-            follow[:, 2] = _placed_on_support(follow[:, 2], upright_z, support_top)
+        if phase is placement and e < T:
+            follow[:, 2] = placing.path_height(follow[:, 2], upright_z, support_top,
+                                                _lift_envelope(e - s, put_down=False),
+                                                _lift_envelope(e - s, put_down=True))
             # the box goes under the object where it is let go: not where it stood when the hands took it
-            start_half = _footprint_half_extents(tmesh.vertices @ (_rz(yaw0) @ rest.tilt).T)
-            follow[:, :2] = _placed_at_least(follow[:, :2], _support_clearing_move(
-                follow[:, :2], start_half, geometry.footprint_radius + _SUPPORT_MARGIN, heading[e - 1]),
+            start_half = placing.footprint_half_extents(tmesh.vertices @ (_rz(yaw0) @ rest.tilt).T)
+            follow[:, :2] = _placed_at_least(follow[:, :2], placing.clearing_move(
+                follow[:, :2], start_half, geometry.footprint_radius + placing.SUPPORT_MARGIN, heading[e - 1]),
                 heading[e - 1])
         elif phase.lifts:
             z = follow[:, 2]
@@ -916,7 +906,7 @@ def _finish_once(seq: HOISequence, mesh, config: FinishingConfig, modes: dict[in
         cursor = e
     if phases:
         obj_pos[cursor:] = obj_pos[cursor - 1]
-        obj_pos[cursor:, 2] = upright_z + (support_top if placing is not None and cursor < T else 0.0)
+        obj_pos[cursor:, 2] = upright_z + (support_top if placement is not None and cursor < T else 0.0)
         obj_yaw[cursor:] = obj_yaw[cursor - 1]
     # The hands follow the object (the arms are solved onto it below), so its path may be smoothed: the
     # start and stop of each carry become a short ramp instead of a velocity step, and hand jitter is gone.
@@ -933,9 +923,9 @@ def _finish_once(seq: HOISequence, mesh, config: FinishingConfig, modes: dict[in
         if phase.mode == "tip":
             _tip_over(phase, waits.get(phase.start, 0), obj_pos, obj_rot, root, geometry, seq.fps)
     support = None
-    if placing is not None and placing.stop < T:  # the box under the object where the hands let it go
-        footprint = tmesh.vertices @ obj_rot[placing.stop].T + obj_pos[placing.stop]
-        support = SupportBox.under(footprint[:, :2], support_top, _SUPPORT_MARGIN)
+    if placement is not None and placement.stop < T:  # the box under the object where the hands let it go
+        footprint = tmesh.vertices @ obj_rot[placement.stop].T + obj_pos[placement.stop]
+        support = SupportBox.under(footprint[:, :2], support_top, placing.SUPPORT_MARGIN)
 
     for phase, start_pos in zip(phases, starts):
         if not phase.hands:  # a foot drives it: the feet keep their own motion
@@ -978,7 +968,7 @@ def _finish_once(seq: HOISequence, mesh, config: FinishingConfig, modes: dict[in
                                    config, grip_local)
             reachable, depth = _arm_fit(sdf, limbs, joints, global_rot, root, local_rot, offsets, hand_target,
                                         hand_rot, weight, targets, hands, obj_pos, obj_rot, config.max_reach_error,
-                                        support if phase is placing else None)
+                                        support if phase is placement else None)
             rank = (not reachable, depth)  # reachable first, then shallower by more than 0.1 mm
             if best is None or (rank[0], depth + 1e-4) < best[0]:
                 best = (rank, grasp_local, normal_local, targets)
@@ -1161,22 +1151,21 @@ def _phase_lifts(phase: ContactPhase, net_path: np.ndarray, lift_asked: float, s
     return bool(rise >= config.lift_min_rise or (lift_asked > 0.0 and phase.hands))
 
 
-def _held_until_set_down(phases: list[ContactPhase], hand_z: np.ndarray, placing: ContactPhase | None = None,
+def _held_until_set_down(phases: list[ContactPhase], hand_z: np.ndarray, placement: ContactPhase | None = None,
                          support_top: float = 0.0) -> list[ContactPhase]:
     """``phases`` with each phase that carries the object aloft in the hands' frame (mode "hands",
     lifting) let go only where its hands (``hand_z`` (T, 2), metres) have set it down: ContactDM's
     label may end with the hand still up. Such a phase ends at :func:`_set_down_stop`; when the
     next held phase begins first, the two are one (a gap in the labels with the object in the air
-    is not a release: it would fall). ``placing``, the phase that sets the object on a support
-    ``support_top`` high, is let go where its hands are down to that height; it takes in the phases
-    after it instead of being joined to them (the object is not on the floor again)."""
+    is not a release: it would fall). ``placement``, the phase that sets the object on a support
+    ``support_top`` high, is let go where its hands are down to that height."""
     def aloft(phase):
         return phase.mode == "hands" and phase.lifts and bool(phase.hands)
 
     def raised(phase):
         hands = list(phase.hands)
         rise = hand_z[:, hands].mean(axis=1) - hand_z[phase.start, hands].mean()
-        return rise - support_top if phase is placing else rise
+        return rise - support_top if phase is placement else rise
 
     joined: list[ContactPhase] = []
     for phase in phases:
@@ -1198,37 +1187,6 @@ def _placing_phase(phases: list[ContactPhase]) -> ContactPhase | None:
     """The phase that puts the object up on the support: the last one the hands lift it in."""
     lifted = [p for p in phases if p.hands and p.lifts and p.mode in ("object", "hands")]
     return lifted[-1] if lifted else None
-
-
-def _footprint_half_extents(vertices_world: np.ndarray) -> np.ndarray:
-    """(2,) half the width of the axis-aligned box around points' horizontal positions (m)."""
-    xy = vertices_world[:, :2]
-    return (xy.max(axis=0) - xy.min(axis=0)) / 2.0
-
-
-def _support_clearing_move(path_xy: np.ndarray, start_half: np.ndarray, support_reach: float,
-                           heading: float) -> float:
-    """How far (m) a phase must set the object down from where it took it for the support box under it
-    (within ``support_reach`` of the object's origin on each axis) to miss the box around its starting
-    footprint (``start_half``), moving along its own displacement (ahead of the body, ``heading``, where
-    it has none) as :func:`_placed_at_least` moves it: the first axis along which the two boxes part."""
-    shift = path_xy[-1] - path_xy[0]
-    moved = float(np.linalg.norm(shift))
-    direction = shift / moved if moved > 1e-3 else np.array([np.cos(heading), np.sin(heading)])
-    needed = (start_half + support_reach + _SUPPORT_CLEARANCE) / np.maximum(np.abs(direction), 1e-6)
-    return float(needed.min())
-
-
-def _placed_on_support(z: np.ndarray, upright_z: float, support_top: float) -> np.ndarray:
-    """(n,) the height (m) of the object's origin over a phase that sets it on a support ``support_top``
-    high: its own path ``z`` ending on the top (the correction spread over the phase, as a put-down on the
-    floor), never below ``_SUPPORT_CLEARANCE`` over the top once lifted (it comes in above the box, and
-    down onto it only over the last frames), never below its resting height on the floor."""
-    n = len(z)
-    on_top = upright_z + support_top
-    z = z + (on_top - z[-1]) * M.smoothstep(np.linspace(0.0, 1.0, n))
-    over = support_top * _lift_envelope(n, put_down=False) + _SUPPORT_CLEARANCE * _lift_envelope(n, put_down=True)
-    return np.maximum(z, upright_z + over)
 
 
 def _support_depth(support: SupportBox | None, joints, global_rot, offsets) -> np.ndarray:
