@@ -376,6 +376,11 @@ def test_replay_reports_bad_trajectories_as_error_and_keeps_serving(graph):
         assert words in status.message.lower() or words in status.message, status.message
 
     mesh_pub.publish(mesh_to_msg(box))
+    floating_shelf = _static_sequence(box)
+    floating_shelf.metadata["support"] = {"center": [1.0, 0.0, 0.8], "half_extents": [0.2, 0.2, 0.2]}
+    traj_pub.publish(sequence_to_msg(floating_shelf, request_id="floating-shelf"))
+    status = _wait(lambda: error_for("floating-shelf"), what="ERROR diagnostic for floating-shelf")
+    assert "support must stand on the floor" in status.message, status.message
     good.request_id = "good-with-mesh"
     traj_pub.publish(good)
     report = _wait(lambda: next((r for r in reports if r.request_id == "good-with-mesh"), None), what="a report")
