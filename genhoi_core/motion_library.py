@@ -31,6 +31,9 @@ LIBRARY_FORMAT_VERSION = 3  # 2 adds interactions and object_sizes, 3 foot_conta
 _NO_FOOT_CONTACT = (-1, -1, -1)  # foot_contacts row of a motion in which no foot drives the object
 SIZE_WEIGHT = 0.5  # retrieval score = cosine similarity - SIZE_WEIGHT * |log size ratio| (summed over 3 axes)
 HEIGHT_STEP_M = 0.05  # m; object heights this close count as equal when candidates are taken by height
+# A motion made for a taller object counts this many steps farther (its hand is above the object's grasp,
+# and the arm reaches up from a lower hand, not down): taller by one step ranks with shorter by three.
+TALLER_EXTRA_STEPS = 2
 MAX_LIBRARY_BYTES = 1024 * 2**20  # bytes, file and decompressed size of a library (the shipped one is 2.8 MB)
 
 
@@ -271,8 +274,15 @@ class MotionLibrary:
         """``ranked`` (as :meth:`ranked` returns it) reordered by how close each motion's object height
         is to ``height_m``, in steps of ``HEIGHT_STEP_M`` (ties keep the ranking). The hands hold an
         object at its own height (the top of a dragged chair's back, a box's sides), so a motion made
-        for a taller object holds its hand above a lower one where the arm cannot reach."""
-        gap = [round(abs(float(self.object_sizes[i, 2]) - height_m) / HEIGHT_STEP_M) for i, _, _ in ranked]
+        for a taller object holds its hand above a lower one where the arm cannot reach; the arm can
+        reach up from a lower hand. So a motion made for an object taller by more than half a step counts
+        ``TALLER_EXTRA_STEPS`` steps farther: a 0.13 m duck takes a motion made for a 0.06 m pole before
+        one made for a 0.17 m ball, whose hand stays 10 cm above the duck's grasp."""
+        def steps(index: int) -> int:
+            above = float(self.object_sizes[index, 2]) - height_m
+            return round(abs(above) / HEIGHT_STEP_M) + TALLER_EXTRA_STEPS * (above > HEIGHT_STEP_M / 2)
+
+        gap = [steps(i) for i, _, _ in ranked]
         return [ranked[k] for k in sorted(range(len(ranked)), key=lambda k: gap[k])]
 
     def _motion(self, index: int, text: str, score: float, *, num_frames: int, mirrored: bool = False) -> HOISequence:

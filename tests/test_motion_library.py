@@ -203,3 +203,23 @@ def test_an_extended_library_keeps_its_motions_and_retrieves_the_added_type(libr
     other.fps = 25.0
     with pytest.raises(GenHOIError, match="cannot extend"):
         library.extended(other)
+
+
+def test_a_motion_made_for_a_taller_object_counts_a_step_farther(library):
+    """The arm reaches up from a lower hand, not down from a higher one: for a 0.13 m duck a motion made
+    for a 0.06 m pole (7 cm lower) goes before one made for a 0.17 m ball (4 cm higher), which the plain
+    distance would put first, and so does one for a 0.02 m tray (11 cm lower); one within half a step
+    either way still ties with the text's ranking."""
+    import dataclasses
+
+    query = _HashEncoder().encode(["carry the duck"])[0]
+    ranked = library.ranked(query)
+    first, second = ranked[0][0], ranked[1][0]
+    heights = dataclasses.replace(library, object_sizes=library.object_sizes.copy())
+    heights.object_sizes[:, 2] = 2.0  # every other motion far off
+    heights.object_sizes[first, 2], heights.object_sizes[second, 2] = 0.17, 0.06
+    assert [i for i, _, _ in heights.height_ranked(ranked, 0.13)[:2]] == [second, first]
+    heights.object_sizes[second, 2] = 0.02
+    assert [i for i, _, _ in heights.height_ranked(ranked, 0.13)[:2]] == [second, first]
+    heights.object_sizes[first, 2], heights.object_sizes[second, 2] = 0.15, 0.11  # both within 2.5 cm
+    assert [i for i, _, _ in heights.height_ranked(ranked, 0.13)[:2]] == [first, second]
