@@ -16,8 +16,8 @@ from genhoi_core.simulation import model as sim_model
 from genhoi_core.stages.finishing import finish
 from genhoi_core.stages.placing import PlacingError
 
-# Seen-split place_at_height seeds: 601 lets go at frame 84 (the object then rests on the support for
-# 35 frames, longer than the check's 10-frame floating limit); 600 lets go at frame 112.
+# A seen-split place_at_height seed whose hands let go early (last held frame 87): the object then rests
+# on the support for 32 frames, longer than the check's 10-frame floating limit.
 _EARLY_RELEASE_SEED = 601
 
 

@@ -150,6 +150,11 @@ def _vec(values) -> str:
     return " ".join(_num(v) for v in np.asarray(values, np.float64).ravel())
 
 
+def _exact_vec(values) -> str:
+    """``values`` at full precision (``_vec`` rounds): where the check measures to the millimetre."""
+    return " ".join(repr(float(v)) for v in np.asarray(values, np.float64).ravel())
+
+
 def _part_local_ends(offsets: np.ndarray) -> np.ndarray:
     """(P, 2, 3) capsule end points in their driver joint's frame (rest rotations are identity)."""
     rest = skeleton.rest_joints(offsets)
@@ -217,9 +222,8 @@ def _support_xml(support, indent: str) -> str:
     """The support's static box geom, inside <worldbody> ("" without one)."""
     if support is None:
         return ""
-    exact = " ".join  # full precision: the check measures the object's rest on the top to the millimetre
-    return (f'{indent}<geom name="{SUPPORT_GEOM}" type="box" pos="{exact(repr(float(c)) for c in support.center)}" '
-            f'size="{exact(repr(float(c)) for c in support.half_extents)}" rgba="{_SUPPORT_RGBA}" contype="{_FLOOR_BITS[0]}" '
+    return (f'{indent}<geom name="{SUPPORT_GEOM}" type="box" pos="{_exact_vec(support.center)}" '
+            f'size="{_exact_vec(support.half_extents)}" rgba="{_SUPPORT_RGBA}" contype="{_FLOOR_BITS[0]}" '
             f'conaffinity="{_FLOOR_BITS[1]}" friction="{_vec(FLOOR_FRICTION)}"/>\n')
 
 
@@ -595,8 +599,8 @@ def _object_xml(physics: ObjectPhysics, indent: str) -> tuple[str, str]:
         for k in range(len(physics.hulls)))
     body_xml = (f'{indent}<body name="{OBJECT_BODY}" pos="0 0 0">\n'
                 f'{indent}  <freejoint name="{OBJECT_JOINT}"/>\n'
-                f'{indent}  <inertial pos="{" ".join(repr(float(c)) for c in physics.com_m)}" '
-                f'mass="{physics.mass_kg!r}" fullinertia="{" ".join(repr(float(v)) for v in full)}"/>\n'
+                f'{indent}  <inertial pos="{_exact_vec(physics.com_m)}" '
+                f'mass="{physics.mass_kg!r}" fullinertia="{_exact_vec(full)}"/>\n'
                 + geoms + f'{indent}</body>\n')
     return assets, body_xml
 

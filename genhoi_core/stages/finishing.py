@@ -387,69 +387,62 @@ def _body_depth(sdf: GridSDF, joints, global_rot, offsets, obj_pos, obj_rot, han
 def _keep_reaching_hands_out(sdf: GridSDF, limbs, joints, global_rot, root, offsets, hand_target, hand_rot,
                              weight, obj_pos, obj_rot) -> None:
     """A hand that does not hold the object yet (reaching for it, ``weight`` < 1) or at all is moved out of
-    it, in place: ``hand_target``/``hand_rot``/``weight`` (T, 2) take the pose the arms would have, pushed
-    along the object's outward normal until the hand capsule is ``_HAND_OBJECT_CLEARANCE`` outside.
+    it, in place (:func:`_push_free_hands_out`, along the object's outward normal).
 
     The retrieved motion reaches for an object of its own size: for a taller one its hand passes through
     the object on the way to the grasp (a motion made for a 0.28 m ball reaching into a 0.56 m stool,
-    which the check then sees pushed 11 cm before the grasp). The push is a smooth envelope over 9 frames,
-    so the hand leaves and rejoins its own path without a jump.
+    which the check then sees pushed 11 cm before the grasp).
     """
-    radii = body.capsule_radii()
-    pushed = np.zeros(weight.shape, bool)  # frames whose target this function set (their weight is now 1)
-    for _ in range(_CLEARANCE_ITERATIONS):  # another capsule point may be the deepest after a push
-        _, posed, arm_rot = solve_arms(limbs, joints, global_rot, root, hand_target, hand_rot, weight)
-        axes = _capsule_axes(posed, arm_rot, offsets)
-        any_moved = False
-        for k, parts in enumerate(_ARM_PARTS):
-            hand_part = parts[2]
-            local = np.einsum("tji,tsj->tsi", obj_rot, axes[:, hand_part] - obj_pos[:, None])  # (T, S, 3)
-            gap = sdf(local) - radii[hand_part]
-            point = local[np.arange(len(local)), np.argmin(gap, axis=1)]  # (T, 3) deepest, object frame
-            free = (weight[:, k] < 1.0) | pushed[:, k]
-            push = _smooth_max(np.where(free, np.maximum(0.0, _HAND_OBJECT_CLEARANCE - gap.min(axis=1)), 0.0), 9)
-            moved = (push > 0.0) & free
-            if not moved.any():
-                continue
-            step = 0.5 * sdf.spacing  # central differences of the grid: its outward normal at that point
-            normal = np.stack([sdf(point + step * e) - sdf(point - step * e) for e in np.eye(3)], axis=-1)
-            normal = np.einsum("tij,tj->ti", obj_rot, M.normalize(normal + np.array([0.0, 0.0, 1e-9])))
-            hand_target[moved, k] = posed[moved, _HANDS[k]] + push[moved, None] * normal[moved]
-            hand_rot[moved, k] = arm_rot[moved, _WRISTS[k]]
-            weight[moved, k] = 1.0
-            pushed[moved, k] = True
-            any_moved = True
-        if not any_moved:  # every hand clear: the usual case costs one arm solve
-            break
+    def distance(points):  # (T, S, 3) world -> signed distance to the object (m)
+        return sdf(np.einsum("tji,tsj->tsi", obj_rot, points - obj_pos[:, None]))
+
+    def normal(points):  # (T, 3) world -> the object's outward normal there, world frame
+        local = np.einsum("tji,tj->ti", obj_rot, points - obj_pos)
+        step = 0.5 * sdf.spacing  # central differences of the grid
+        grad = np.stack([sdf(local + step * e) - sdf(local - step * e) for e in np.eye(3)], axis=-1)
+        return np.einsum("tij,tj->ti", obj_rot, M.normalize(grad + np.array([0.0, 0.0, 1e-9])))
+
+    _push_free_hands_out(distance, normal, weight < 1.0, limbs, joints, global_rot, root, offsets, hand_target,
+                         hand_rot, weight)
 
 
 def _keep_free_hands_over_support(support: SupportBox, limbs, joints, global_rot, root, offsets, hand_target,
                                   hand_rot, weight, holding) -> None:
     """A hand that does not hold the object (``holding`` (T, 2) False: letting go of it, or free) is moved out
-    of the support box through its nearest face, in place, as :func:`_keep_reaching_hands_out` moves it out of
-    the object: the motion let go of an object on a lower shelf, or on the floor. The push is a smooth
-    envelope over 9 frames."""
-    radius = body.capsule_radii()
+    of the support box through its nearest face, in place (:func:`_push_free_hands_out`): the motion let go
+    of an object on a lower shelf, or on the floor."""
+    _push_free_hands_out(support.signed_distance, support.outward_normal, ~holding, limbs, joints, global_rot,
+                         root, offsets, hand_target, hand_rot, weight)
+
+
+def _push_free_hands_out(distance, normal, free, limbs, joints, global_rot, root, offsets, hand_target, hand_rot,
+                         weight) -> None:
+    """Where ``free`` (T, 2), a hand capsule inside a surface (``distance``: (T, S, 3) world points -> (T, S)
+    signed distance, m; ``normal``: (T, 3) points -> outward unit normals) is pushed out along its normal
+    at the capsule's deepest point until it is ``_HAND_OBJECT_CLEARANCE`` outside, in place:
+    ``hand_target``/``hand_rot``/``weight`` (T, 2) take the pose the arms would have, moved so. The push
+    is a smooth envelope over 9 frames, so the hand leaves and rejoins its own path without a jump; up
+    to ``_CLEARANCE_ITERATIONS`` passes, since another capsule point may be the deepest after a push.
+    """
+    radii = body.capsule_radii()
     for _ in range(_CLEARANCE_ITERATIONS):
         _, posed, arm_rot = solve_arms(limbs, joints, global_rot, root, hand_target, hand_rot, weight)
         axes = _capsule_axes(posed, arm_rot, offsets)
         any_moved = False
         for k, parts in enumerate(_ARM_PARTS):
             hand_part = parts[2]
-            distance = support.signed_distance(axes[:, hand_part])  # (T, S) m
-            deepest = axes[np.arange(len(axes)), hand_part, np.argmin(distance, axis=1)]  # (T, 3)
-            gap = distance.min(axis=1) - radius[hand_part]
-            free = ~holding[:, k]
-            push = _smooth_max(np.where(free, np.maximum(0.0, _HAND_OBJECT_CLEARANCE - gap), 0.0), 9)
-            moved = (push > 0.0) & free
+            inside = distance(axes[:, hand_part])  # (T, S)
+            gap = inside.min(axis=1) - radii[hand_part]
+            push = _smooth_max(np.where(free[:, k], np.maximum(0.0, _HAND_OBJECT_CLEARANCE - gap), 0.0), 9)
+            moved = (push > 0.0) & free[:, k]
             if not moved.any():
                 continue
-            normal = support.outward_normal(deepest)
-            hand_target[moved, k] = posed[moved, _HANDS[k]] + push[moved, None] * normal[moved]
+            deepest = axes[np.arange(len(axes)), hand_part, np.argmin(inside, axis=1)]  # (T, 3) world
+            hand_target[moved, k] = posed[moved, _HANDS[k]] + push[moved, None] * normal(deepest)[moved]
             hand_rot[moved, k] = arm_rot[moved, _WRISTS[k]]
             weight[moved, k] = 1.0
             any_moved = True
-        if not any_moved:
+        if not any_moved:  # every hand clear: the usual case costs one arm solve
             break
 
 
