@@ -40,22 +40,35 @@ def guidance_costs(features: torch.Tensor, object_points: torch.Tensor, config: 
     """Per-term costs (scalars, metres) for decoded (B, T, 217) features.
 
     ``object_points`` are (M, 3) canonical-mesh points (the FPS surface sample).
+    Both point terms are a min over the points, whose gradient flows through the
+    argmin alone, so the argmin is found without gradient and only the chosen point
+    enters the graph: the hand's nearest point (the hands taken into the object's
+    frame, ``R^T (h - t)``, where the rotation keeps distances) and the lowest point.
+    The values and gradients are those of the direct form (B*T*M points moved into
+    the world, every one in the graph), at a fraction of the cost.
     """
     batch, frames, _ = features.shape
     joints = features[..., rep.JOINTS].reshape(batch, frames, 24, 3)
 
     obj_rot = rot6d_to_matrix(features[..., rep.OBJECT_ROT6D])
     obj_pos = features[..., rep.OBJECT_POS]
-    points = torch.einsum("btij,mj->btmi", obj_rot, object_points) + obj_pos[:, :, None]
     hands = joints[:, :, [skeleton.LEFT_HAND, skeleton.RIGHT_HAND]]
-    gap = torch.cdist(hands.reshape(-1, 2, 3), points.reshape(-1, points.shape[2], 3)).min(-1).values
-    gap = gap.reshape(batch, frames, 2)
+    hands_local = torch.einsum("btji,btkj->btki", obj_rot, hands - obj_pos[:, :, None])
+    gap = (hands_local - object_points[_nearest(hands_local.detach(), object_points)]).norm(dim=-1)
     in_contact = (features[..., rep.CONTACTS][..., :2].detach() > config.contact_threshold).float()
     hand = (torch.relu(gap - config.hand_hinge_m) * in_contact).sum() / in_contact.sum().clamp_min(1.0)
     toes = joints[:, :, [skeleton.LEFT_FOOT, skeleton.RIGHT_FOOT], 2].min(-1).values
     foot = (toes - _TOE_STANDING_HEIGHT).abs().mean()
-    floor = torch.relu(-points[..., 2]).amax(-1).mean()
+    up = obj_rot[:, :, 2]  # (B, T, 3): a canonical point p is at height up . p + t_z
+    lowest = object_points[(up.detach() @ object_points.T).argmin(-1)]
+    floor = torch.relu(-((up * lowest).sum(-1) + obj_pos[..., 2])).mean()
     return {"hand": hand, "foot": foot, "floor": floor}
+
+
+def _nearest(queries: torch.Tensor, points: torch.Tensor) -> torch.Tensor:
+    """Index into ``points`` (M, 3) of the nearest to each of ``queries`` (..., 3), by
+    |p|^2 - 2 q.p (|q|^2 is the same for every p)."""
+    return ((points * points).sum(-1) - 2.0 * queries @ points.T).argmin(-1)
 
 
 def make_guidance_fn(normalizer: rep.FeatureNormalizer, object_points: torch.Tensor, config: GuidanceConfig,
