@@ -11,7 +11,7 @@ from genhoi_core.data.build import build_dataset
 from genhoi_core.data.dataset import (CA_HUMAN_POINTS, CA_OBJECT_POINTS, AnchorFrameDataset, ContactDMDataset,
                                       contact_point_set)
 from genhoi_core.data.store import HOIStore
-from genhoi_core.errors import FileFormatError
+from genhoi_core.errors import FileFormatError, GenHOIError
 
 
 @pytest.fixture(scope="module")
@@ -100,3 +100,49 @@ def test_single_frame_view_samples_10_fps_in_the_pose_frame(store, embeddings):
     assert np.allclose(pelvis[:2], 0, atol=1e-5)
     rot = item["object_rot"].double()
     assert torch.allclose(rot @ rot.T, torch.eye(3, dtype=torch.float64), atol=1e-5)
+
+
+def test_a_build_can_draw_from_other_types_and_keeps_the_support(tmp_path):
+    """``interactions`` sets the draw; a placed object's support survives the index, so the MuJoCo
+    check of a loaded sequence sees the shelf it rests on."""
+    from genhoi_core.geometry.support import SupportBox
+    from genhoi_core.simulation import check_plausibility
+
+    manifest = build_dataset(tmp_path, num=1, seed=0, workers=1, progress=False,
+                             interactions=("place_at_height",))
+    assert manifest["interactions"] == ["place_at_height"]
+    store = HOIStore(tmp_path)
+    assert store.records[0].interaction == "place_at_height"
+    seq = store.sequence(0)
+    box = SupportBox.of(seq)
+    assert box is not None and 0.2 <= box.top_m <= 0.6
+    assert check_plausibility(seq).verdict == "plausible"
+    del seq.metadata["support"]
+    assert check_plausibility(seq).verdict != "plausible"  # without it the object floats where it was set
+
+
+def test_default_build_records_no_draw_set_and_refuses_unknown_types(store, tmp_path):
+    assert "interactions" not in json.loads((store.root / "manifest.json").read_text())
+    assert all(r.support is None for r in store.records)
+    with pytest.raises(GenHOIError, match="non-empty subset"):
+        build_dataset(tmp_path, num=1, workers=1, progress=False, interactions=("juggle",))
+
+
+@pytest.mark.parametrize("names", ["juggle", "push,juggle", ","])
+def test_cli_unknown_interactions_are_a_one_line_error(tmp_path, capsys, names):
+    from genhoi_core.cli import main
+
+    with pytest.raises(SystemExit) as exit_info:  # argparse's usage error, before anything is generated
+        main(["data", "build", "--out", str(tmp_path / "d"), "--num", "1", "--interactions", names])
+    assert exit_info.value.code == 2
+    err = capsys.readouterr().err
+    assert "--interactions" in err and "Traceback" not in err
+    assert not (tmp_path / "d").exists()
+
+
+def test_cli_all_interactions_are_every_registered_type():
+    from genhoi_core.cli.data import _type_names
+    from genhoi_core.data.types import INTERACTIONS
+
+    assert _type_names("all") == INTERACTIONS
+    assert _type_names("kick, push") == ("push", "kick")  # registration order, whatever the spelling

@@ -24,6 +24,10 @@ def add_parser(subparsers) -> None:
                        help="also write N static single-frame 3D HOI poses (holds, crouches, push poses, "
                             "no-contact negatives) for stage 1; `genhoi train anchornet` uses them with the "
                             "10 fps frames (default 0: none)")
+    build.add_argument("--interactions", type=_type_names, default=None, metavar="NAMES",
+                       help="comma-separated interaction types each sequence's random draw picks from, or "
+                            "'all' for every registered type (default: the training types, without "
+                            "place_at_height and tip_over, as every shipped split was built)")
     build.set_defaults(func=_build)
     show = commands.add_parser("show", help="render a sequence (.npz) to an animated GIF",
                                description="Render body and object of a sequence file to a GIF.")
@@ -40,11 +44,23 @@ def _non_negative(value: str) -> int:
     return number
 
 
+def _type_names(value: str) -> tuple[str, ...]:
+    from genhoi_core.data.generator import checked_draw_from
+    from genhoi_core.data.types import INTERACTIONS
+    from genhoi_core.errors import GenHOIError
+
+    names = INTERACTIONS if value.strip() == "all" else tuple(n.strip() for n in value.split(",") if n.strip())
+    try:
+        return checked_draw_from(names)
+    except GenHOIError as err:
+        raise argparse.ArgumentTypeError(str(err)) from None
+
+
 def _build(args) -> int:
     from genhoi_core.data.build import build_dataset
 
     manifest = build_dataset(args.out, num=args.num, seed=args.seed, split=args.split, workers=args.workers,
-                             static_poses=args.static_poses)
+                             static_poses=args.static_poses, interactions=args.interactions)
     rate = manifest["num_sequences"] / max(manifest["build_seconds"], 1e-9)
     print(json.dumps(manifest, indent=2))
     if manifest["num_static_poses"]:  # the rate would mix sequences and (much cheaper) static poses

@@ -12,6 +12,7 @@ from pathlib import Path
 from genhoi_core.data.store import (DATASET_FORMAT_VERSION, SHARD_SIZE, remove_static_poses, write_object,
                                    write_shard, write_static_poses)
 from genhoi_core.errors import FileFormatError, GenHOIError
+from genhoi_core.geometry.support import METADATA_KEY as SUPPORT_KEY
 from genhoi_core.progress import track
 
 
@@ -35,10 +36,10 @@ def _init_worker() -> None:
 
 
 def _generate(args):
-    seed, split = args
+    seed, split, draw_from = args
     from genhoi_core.data.generator import generate_sequence
 
-    return generate_sequence(seed, split=split)
+    return generate_sequence(seed, split=split, draw_from=draw_from)
 
 
 def _generate_static(args):
@@ -49,11 +50,17 @@ def _generate_static(args):
 
 
 def build_dataset(out_dir: str | os.PathLike, *, num: int, seed: int = 0, split: str = "seen",
-                  workers: int | None = None, progress: bool = True, static_poses: int = 0) -> dict:
+                  workers: int | None = None, progress: bool = True, static_poses: int = 0,
+                  interactions: tuple[str, ...] | None = None) -> dict:
     """Write ``num`` sequences (and ``static_poses`` static 3D HOI poses) of ``split`` to ``out_dir``.
 
-    Returns the manifest.
+    ``interactions``: the types each sequence's random draw picks from (default the training
+    types; the manifest records a different set). Returns the manifest.
     """
+    from genhoi_core.data.generator import checked_draw_from
+    from genhoi_core.data.types import TRAINING_INTERACTIONS
+
+    draw_from = checked_draw_from(TRAINING_INTERACTIONS if interactions is None else interactions)
     if num < 1:
         raise GenHOIError(f"num must be >= 1, got {num}")
     if static_poses < 0:
@@ -67,7 +74,7 @@ def build_dataset(out_dir: str | os.PathLike, *, num: int, seed: int = 0, split:
     except OSError as err:
         raise FileFormatError(f"cannot write the dataset to {out}: {err.strerror or err}") from None
     workers = workers or min(os.cpu_count() or 1, 8)
-    jobs = [(sequence_seed(seed, i, split), split) for i in range(num)]
+    jobs = [(sequence_seed(seed, i, split), split, draw_from) for i in range(num)]
     static_jobs = [(static_pose_seed(seed, i, split), split) for i in range(static_poses)]
     static_records = []
     start = time.perf_counter()
@@ -76,7 +83,7 @@ def build_dataset(out_dir: str | os.PathLike, *, num: int, seed: int = 0, split:
     pool = context.Pool(workers, initializer=_init_worker) if context else None
     try:
         results = pool.imap(_generate, jobs, chunksize=8) if pool else map(_generate, jobs)
-        for (job_seed, _), seq in track(zip(jobs, results), total=num, desc=f"build {split}",
+        for (job_seed, _, _), seq in track(zip(jobs, results), total=num, desc=f"build {split}",
                                         enabled=progress, unit="seq"):
             meta = seq.metadata
             write_object(out / "objects", meta["object_name"], seq.object_mesh)
@@ -85,7 +92,8 @@ def build_dataset(out_dir: str | os.PathLike, *, num: int, seed: int = 0, split:
                             "category": meta["category"], "split": split, "seed": job_seed,
                             "object_mesh_uri": seq.object_mesh_uri,
                             **({"foot_contact_interval": meta["foot_contact_interval"]}
-                               if "foot_contact_interval" in meta else {})})
+                               if "foot_contact_interval" in meta else {}),
+                            **({SUPPORT_KEY: meta[SUPPORT_KEY]} if SUPPORT_KEY in meta else {})})
             shard.append(seq)
             if len(shard) == SHARD_SIZE:
                 write_shard(out / f"shard_{shard_index:05d}.npz", shard)
@@ -119,6 +127,7 @@ def build_dataset(out_dir: str | os.PathLike, *, num: int, seed: int = 0, split:
             stream.write(json.dumps(record) + "\n")
     manifest = {"format_version": DATASET_FORMAT_VERSION, "num_sequences": num, "seed": seed, "split": split,
                 "num_shards": shard_index, "shard_size": SHARD_SIZE, "fps": 30.0, "frames": 120,
-                "num_static_poses": static_poses, "build_seconds": round(elapsed, 2), "workers": workers}
+                "num_static_poses": static_poses, "build_seconds": round(elapsed, 2), "workers": workers,
+                **({"interactions": list(draw_from)} if draw_from != TRAINING_INTERACTIONS else {})}
     (out / "manifest.json").write_text(json.dumps(manifest, indent=2))
     return manifest

@@ -102,21 +102,25 @@ def checked_seed_and_split(seed, split: str) -> int:
 
 
 def generate_sequence(seed: int, *, interaction: str | None = None, obj=None, split: str = "seen",
-                      num_frames: int = 120, fps: float = 30.0) -> HOISequence:
+                      num_frames: int = 120, fps: float = 30.0,
+                      draw_from: tuple[str, ...] = TRAINING_INTERACTIONS) -> HOISequence:
     """One procedural HOI sequence, deterministic for ``seed``.
 
     Args:
         seed: non-negative int; same seed (and arguments) -> identical arrays.
-        interaction: one of INTERACTIONS, or None for a random one (of TRAINING_INTERACTIONS).
+        interaction: one of INTERACTIONS, or None for a random one of ``draw_from``.
         obj: a LibraryObject or object name to use, or None to draw from ``split``.
         split: "seen", "unseen" or "cross_dataset" (ignored when ``obj`` is given).
         num_frames: frames (>= 60 at 30 Hz; the scripts are designed for 120).
         fps: frame rate of the output (Hz); motion is timed in seconds, so other
             rates are resampled from the 30 Hz script.
+        draw_from: the types a random draw picks from (default the training types, which every
+            built split was made with; a different tuple gives a different draw for most seeds).
     """
     seed = checked_seed_and_split(seed, split)
     if interaction is not None and interaction not in INTERACTIONS:
         raise GenHOIError(f"unknown interaction {interaction!r}; valid: {', '.join(INTERACTIONS)}")
+    draw_from = checked_draw_from(draw_from)
     fps = float(fps)
     if not np.isfinite(fps) or fps <= 0:
         raise GenHOIError(f"fps must be positive, got {fps}")
@@ -131,8 +135,7 @@ def generate_sequence(seed: int, *, interaction: str | None = None, obj=None, sp
     last_err = None
     fallbacks: tuple = ()
     if inter is None:  # drawn once, so retries do not bias the mix toward easy interactions
-        choices = tuple(i for i in obj.interactions if i in TRAINING_INTERACTIONS) if fixed else \
-            TRAINING_INTERACTIONS
+        choices = tuple(i for i in obj.interactions if i in draw_from) if fixed else draw_from
         inter = choices[int(rng.integers(len(choices)))]
         # only if no attempt realises the drawn type (rare: a dataset build must not stop), the others in order
         fallbacks = tuple(i for i in choices if i != inter)
@@ -161,6 +164,17 @@ def generate_sequence(seed: int, *, interaction: str | None = None, obj=None, sp
                         continue
                     return seq
     raise GenerationError(f"could not generate {inter or 'an interaction'} (seed {seed}): {last_err}")
+
+
+def checked_draw_from(names) -> tuple[str, ...]:
+    """``names`` as a tuple of distinct registered type names, in registration order (the draw
+    indexes into it, so the order must not depend on how a caller spelled the list)."""
+    names = tuple(names)
+    unknown = [n for n in names if n not in INTERACTIONS]
+    if unknown or not names:
+        raise GenHOIError(f"types to draw from must be a non-empty subset of {', '.join(INTERACTIONS)}; "
+                          f"got {', '.join(map(repr, names)) or 'none'}")
+    return tuple(n for n in INTERACTIONS if n in names)
 
 
 def sequences_of_type(interaction: str, split: str, seeds, count: int) -> list[tuple[int, HOISequence]]:

@@ -21,6 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from genhoi_core.errors import FileFormatError
+from genhoi_core.geometry.support import METADATA_KEY as SUPPORT_KEY
 from genhoi_core.sequence import HOISequence
 
 DATASET_FORMAT_VERSION = 1
@@ -44,6 +45,9 @@ class DatasetRecord:
     # kick: [foot (0 left, 1 right), c0, c1], the foot on the object for c0 <= t < c1 (absent in data built
     # before 2026-12-20; scripts/build_motion_library.py regenerates it from the seed)
     foot_contact_interval: list[int] | None = None
+    # place_at_height: the support box under the placed object (SupportBox.to_metadata(): centre and
+    # half extents, world frame, m), which the MuJoCo check needs (absent in data built before 2026-12-24)
+    support: dict | None = None
 
 
 @dataclass
@@ -161,7 +165,8 @@ class HOIStore:
                                      "object_name": record.object_name, "category": record.category,
                                      "split": record.split, "seed": record.seed,
                                      **({"foot_contact_interval": record.foot_contact_interval}
-                                        if record.foot_contact_interval is not None else {})})
+                                        if record.foot_contact_interval is not None else {}),
+                                     **({SUPPORT_KEY: record.support} if record.support is not None else {})})
 
     @property
     def num_static_poses(self) -> int:
