@@ -141,6 +141,21 @@ class FeatureNormalizer:
         mean[CONTACTS], std[CONTACTS] = 0.0, 1.0
         return cls(mean=mean.float(), std=std.float())
 
+    def widened_to(self, data: "FeatureNormalizer") -> tuple["FeatureNormalizer", list[int]]:
+        """This normaliser with the channels it saw constant (std at _MIN_STD) taken from ``data``'s
+        fit where they vary there, and the indices of those channels.
+
+        Fine-tuning keeps a checkpoint's normaliser so that its weights see the features they were
+        trained on; but a channel its data never moved (an object's tilt, in data of upright objects
+        only) would divide new data's values by 1e-3, and a tipped-over object's would reach 1000.
+        """
+        floor = self.std <= self._MIN_STD * 1.01
+        moved = floor & (data.std > self._MIN_STD * 1.01)
+        moved[CONTACTS] = False
+        mean, std = self.mean.clone(), self.std.clone()
+        mean[moved], std[moved] = data.mean[moved], data.std[moved]
+        return FeatureNormalizer(mean=mean, std=std), [int(i) for i in torch.nonzero(moved).flatten()]
+
     def normalize(self, x: torch.Tensor) -> torch.Tensor:
         return (x - self.mean.to(x)) / self.std.to(x)
 

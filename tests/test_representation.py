@@ -57,3 +57,21 @@ def test_normalizer_round_trip_keeps_contacts_raw():
     assert torch.all(norm.std[rep.CONTACTS] == 1) and torch.all(norm.mean[rep.CONTACTS] == 0)
     again = rep.FeatureNormalizer.from_state_dict(norm.state_dict())
     assert torch.equal(again.mean, norm.mean)
+
+
+def test_a_fine_tuning_normaliser_is_widened_only_where_its_data_never_moved():
+    """An object's tilt is constant in upright-only data (std at the floor); a tipped object's tilt
+    must not be divided by 1e-3 when a checkpoint trained on such data is fine-tuned."""
+    from genhoi_core.representation import CONTACTS, FEATURE_DIM, FeatureNormalizer
+
+    old_data = torch.randn(500, FEATURE_DIM)
+    old_data[:, 211] = 0.0  # never moved
+    old_data[:, CONTACTS] = 0.0
+    old = FeatureNormalizer.fit(old_data)
+    new_data = torch.randn(500, FEATURE_DIM) * 2.0
+    widened, channels = old.widened_to(FeatureNormalizer.fit(new_data))
+    assert channels == [211]
+    assert widened.std[211] == pytest.approx(float(new_data[:, 211].std()), rel=1e-4)
+    assert torch.equal(widened.std[:211], old.std[:211]) and torch.equal(widened.mean[:211], old.mean[:211])
+    assert torch.equal(widened.std[CONTACTS], torch.ones_like(widened.std[CONTACTS]))
+    assert old.std[211] == pytest.approx(1e-3)  # the original is not changed

@@ -27,7 +27,7 @@ from genhoi_core.models.contactdm import ContactDM, ContactDMConfig
 from genhoi_core.training import checkpoint as ckpt
 from genhoi_core.training.loop import (DistContext, TrainingError, TrainOptions, TrainResult, cleanup_distributed,
                                        data_summary, preflight, run_training, seed_everything, setup_distributed,
-                                       store_text_embeddings)
+                                       log, store_text_embeddings)
 
 __all__ = ["CONTACTDM_VARIANTS", "ContactDMLoss", "apply_variant", "train_contactdm", "train_prior"]
 
@@ -149,7 +149,8 @@ def train_contactdm(data_dir: str | os.PathLike, out_dir: str | os.PathLike, *, 
 
     ``init_from``: a checkpoint of the same kind and config to fine-tune from (its
     EMA weights and its feature normaliser, so the pretrained weights see the
-    features they were trained on); ignored when resuming.
+    features they were trained on, widened on the channels its data never moved:
+    :meth:`FeatureNormalizer.widened_to`); ignored when resuming.
 
     ``steps`` is the total number of optimiser steps (also when resuming);
     ``batch_size`` is per process; ``max_minutes`` bounds this invocation's wall
@@ -171,6 +172,11 @@ def train_contactdm(data_dir: str | os.PathLike, out_dir: str | os.PathLike, *, 
         if init_from is not None and normalizer is None:
             initial, normalizer = initial_weights(init_from, kind=kind, config=config)
         store, dataset = _build_dataset(data_dir, config, dist, normalizer)
+        if initial is not None and normalizer is not None:
+            dataset.normalizer, widened = normalizer.widened_to(rep.FeatureNormalizer.fit(dataset.features))
+            if widened:
+                log.info("normaliser of %s widened on %d channels its data never moved: %s", init_from,
+                          len(widened), widened)
         seed_everything(seed)  # the same initial weights on every rank
         network = ContactDM(config)
         if initial is not None:
