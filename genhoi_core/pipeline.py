@@ -127,6 +127,17 @@ def _prepare_stage3(mesh: ObjectMesh, *, finishing: bool, verify_physics: bool) 
     return thread
 
 
+def _support_height(text: str, interaction: str | None, asked_m: float | None, default_m: float) -> float:
+    """The support height (m) for finishing: that of :func:`.placing.support_height` for a text whose
+    type puts the object up on a support (so only such a text's written height can be refused), else
+    the one asked for or the default, which finishing does not use."""
+    from genhoi_core.data.types import get_type
+
+    if interaction is not None and get_type(interaction).places_on_support:
+        return placing.support_height(text, asked_m, default_m)
+    return default_m if asked_m is None else asked_m
+
+
 def _checked_candidates(candidates) -> int:
     if isinstance(candidates, bool) or not isinstance(candidates, (int, np.integer)) \
             or not 1 <= candidates <= MAX_CANDIDATES:
@@ -182,7 +193,8 @@ class GenHOIPipeline:
                  num_frames: int = rep.WINDOW_FRAMES, seed: int = 0, sampler: SamplerOptions | None = None,
                  callback: ProgressFn | None = None, keyframe_object_poses: np.ndarray | None = None,
                  candidates: int = DEFAULT_CANDIDATES, finishing: bool = True, verify_physics: bool = True,
-                 support_height_m: float = placing.DEFAULT_SUPPORT_HEIGHT_M) -> GenerationResult:
+                 support_height_m: float | None = None,
+                 default_support_height_m: float = placing.DEFAULT_SUPPORT_HEIGHT_M) -> GenerationResult:
         """Generate one interaction, the best of ``candidates``.
 
         Args:
@@ -205,7 +217,9 @@ class GenHOIPipeline:
                 (a plausible one first); off: the first candidate, unchecked.
             support_height_m: the height (m) of the shelf or table that a text asking to put the
                 object up on one places it on (finishing adds the box to the scene under the object,
-                ``metadata["support"]``); other texts ignore it.
+                ``metadata["support"]``); other texts ignore it. None: the height the text writes
+                out ("the 70 cm shelf", :func:`.placing.height_in_text`), else
+                ``default_support_height_m``.
         """
         timings: dict[str, float] = {}
         start = time.perf_counter()
@@ -216,7 +230,9 @@ class GenHOIPipeline:
             raise OptionsError(f"num_frames must be an integer in [1, {MAX_FRAMES}], got {num_frames!r}")
         num_frames = int(num_frames)
         count = _checked_candidates(candidates)
-        placing.check_support_height(support_height_m)
+        if support_height_m is not None:
+            placing.check_support_height(support_height_m)
+        placing.check_support_height(default_support_height_m)
         mesh = mesh if isinstance(mesh, ObjectMesh) else ObjectMesh.load(mesh)
         mesh, _ = mesh.canonicalised()
         geometry = self.geometry.get(mesh)
@@ -229,6 +245,7 @@ class GenHOIPipeline:
         # The type the text asks for, read once: typed retrieval, finishing and the verifier's text rule use it.
         interaction = self.text_interaction(text) if verify_physics or finishing or source == "retrieval" \
             else None
+        support_height = _support_height(text, interaction, support_height_m, default_support_height_m)
         self._report(callback, "validating", 1, 1)
         timings["validate"] = time.perf_counter() - start
 
@@ -250,7 +267,7 @@ class GenHOIPipeline:
         self._report(callback, "finishing", 0, count)
         # A retrieved kick knows its kicking foot and frames: the finishing stage places the object at that foot.
         finished = [stage3.finish(seq, mesh, foot_contact=motion.metadata.get("library_foot_contact"),
-                                  kick_motion=motion, interaction=interaction, support_height_m=support_height_m)
+                                  kick_motion=motion, interaction=interaction, support_height_m=support_height)
                     if finishing else seq
                     for seq, motion in zip(raw, motions)]
         timings["finishing"] = time.perf_counter() - t0

@@ -81,7 +81,8 @@ PARAMETERS = [  # (name, default, descriptor); docs/ros.md lists them with units
     ("sampler_steps", 50, d("Default DDIM denoising steps (DDPM always runs 1000)", int_range=(1, MAX_SAMPLER_STEPS))),
     ("guidance", True, d("Default for inference-time reconstruction guidance")),
     ("support_height_m", DEFAULT_SUPPORT_HEIGHT_M,
-     d("Default height (m) of the shelf a 'put it on the shelf' goal places the object on (goal field 0)",
+     d("Height (m) of the shelf a 'put it on the shelf' goal places the object on when neither the goal "
+       "field (0) nor the text ('the 70 cm shelf') gives one",
        float_range=SUPPORT_HEIGHT_RANGE_M)),
     ("seed", 0, d("Default random seed of a goal (goal seed -1) and of topic commands", int_range=(0, 2**31 - 1))),
     ("fps", 30, d("Stream rate of joint_states/object_pose/markers (Hz); sequences are 30 fps", int_range=(1, 240))),
@@ -245,7 +246,7 @@ class GeneratorNode(Node):
             opts = self._defaults()
             request = mb.GenerationRequest(text=text, mesh=mesh, motion=None, num_frames=WINDOW_FRAMES, seed=opts.seed,
                                            sampler=mb.sampler_options(opts.sampler, opts.sampler_steps, opts.guidance),
-                                           support_height_m=opts.support_height_m)
+                                           default_support_height_m=opts.support_height_m)
             self._generate(request, job, None, lambda: self._stopping)
         except GenHOIError as err:
             self.get_logger().warning(f"{job} failed: {mb.ERROR_NAMES[mb.error_code_for(err)]}: {err}")

@@ -103,11 +103,13 @@ class GenerationRequest:
     seed: int
     sampler: SamplerOptions
     candidates: int = 0  # best-of-N; 0 = the pipeline's default (not passed)
-    support_height_m: float = DEFAULT_SUPPORT_HEIGHT_M  # m; the shelf a "put it on the shelf" text uses
+    support_height_m: float | None = None  # m; the shelf a "put it on the shelf" text uses (None: from the text)
+    default_support_height_m: float = DEFAULT_SUPPORT_HEIGHT_M  # m; when neither the goal nor the text gives one
 
     def kwargs(self) -> dict:
         return {"motion": self.motion, "num_frames": self.num_frames, "seed": self.seed, "sampler": self.sampler,
-                "support_height_m": self.support_height_m}
+                "support_height_m": self.support_height_m,
+                "default_support_height_m": self.default_support_height_m}
 
 
 def _guarded(code: int, what: str, make):
@@ -139,7 +141,7 @@ def request_from_goal(goal, *, defaults: GeneratorDefaults, load_mesh: Callable[
         goal.sampler or defaults.sampler, goal.sampler_steps or defaults.sampler_steps,
         defaults.guidance if goal.guidance == -1 else goal.guidance == 1))
     support_height_m = _guarded(Result.INVALID_OPTIONS, "support_height_m", lambda: check_support_height(
-        float(goal.support_height_m) or defaults.support_height_m))
+        float(goal.support_height_m))) if goal.support_height_m else None
     if not 0 <= goal.candidates <= MAX_CANDIDATES:
         raise RequestError(Result.INVALID_OPTIONS, f"candidates must be 0 (pipeline default) or 1..{MAX_CANDIDATES}, "
                                                    f"got {goal.candidates}")
@@ -157,7 +159,8 @@ def request_from_goal(goal, *, defaults: GeneratorDefaults, load_mesh: Callable[
     return GenerationRequest(text=goal.text, mesh=mesh, motion=motion,
                              num_frames=int(goal.num_frames) or WINDOW_FRAMES,
                              seed=defaults.seed if goal.seed == -1 else int(goal.seed), sampler=sampler,
-                             candidates=int(goal.candidates), support_height_m=support_height_m)
+                             candidates=int(goal.candidates), support_height_m=support_height_m,
+                             default_support_height_m=defaults.support_height_m)
 
 
 def error_code_for(err: BaseException) -> int:

@@ -243,6 +243,11 @@ def test_a_shelf_goal_sends_its_support_and_the_replay_checks_against_it(graph, 
     assert report.object_support_penetration_max_cm == pytest.approx(here.object_support_penetration_max_cm, abs=1e-3)
     assert report.body_support_penetration_max_cm == pytest.approx(here.body_support_penetration_max_cm, abs=1e-3)
 
+    # goal field 0: the height the text writes out, over the node's parameter (0.4 m)
+    status, result = graph.run(_goal(_box(), text="Put the box up on the 70 cm shelf.", num_frames=120))
+    assert status == GoalStatus.STATUS_SUCCEEDED, result.error_message
+    assert SupportBox.of(msg_to_sequence(result.trajectory)).top_m == pytest.approx(0.7)
+
 
 def test_cancel_mid_generation_then_next_goal_succeeds(graph, pipeline, tmp_path):
     graph.generator(pipeline, tmp_path)
@@ -277,6 +282,7 @@ def test_bad_requests_abort_with_error_codes_and_node_keeps_serving(graph, pipel
         (_goal(_box(), candidates=17), Result.INVALID_OPTIONS, "candidates"),
         (_goal(_box(), support_height_m=1.5), Result.INVALID_OPTIONS, "support_height_m"),
         (_goal(_box(), support_height_m=float("nan")), Result.INVALID_OPTIONS, "support_height_m"),
+        (_goal(_box(), text="Put the box up on the 2 m shelf."), Result.INVALID_TEXT, "support 2 m high"),
         (_goal(_box(), text="   "), Result.INVALID_TEXT, "empty"),
         (_goal(_box(), sampler="euler"), Result.INVALID_OPTIONS, "sampler"),
         (_goal(_box(), num_frames=100_000), Result.INVALID_OPTIONS, "num_frames"),

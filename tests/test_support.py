@@ -178,3 +178,53 @@ def test_the_cli_states_the_placing_defaults():
 
     assert cli_generate._SUPPORT_HEIGHT_M == placing.DEFAULT_SUPPORT_HEIGHT_M
     assert cli_generate._SUPPORT_HEIGHT_RANGE_M == placing.SUPPORT_HEIGHT_RANGE_M
+
+
+@pytest.mark.parametrize("text, metres", [
+    ("Put the box on the 70 cm shelf.", 0.7),
+    ("put it on a 0.8 m high table", 0.8),
+    ("place the mug on the shelf at 55cm", 0.55),
+    ("set the crate on the counter, 90 cm high", 0.9),
+    ("put it on the shelf at a height of 0.65 m", 0.65),
+    ("put the box on the table that is 75 cm high", 0.75),
+    ("lift it 60 cm up onto the ledge", 0.6),
+    ("put the box on the 2 ft table", 0.6096),
+    ("put it on the 28-inch desk", 0.7112),
+    ("put the 30 cm box on the 70 cm shelf", 0.7),  # the object's size is not the shelf's
+    ("put the 30 cm box on the shelf", None),
+    ("put the box on the table 2 m ahead", None),  # a distance, not a height
+    ("carry 3 mugs to the shelf", None),
+    ("Put the box up on the shelf.", None),
+])
+def test_the_height_a_text_writes_out_is_the_supports(text, metres):
+    from genhoi_core.stages.placing import height_in_text
+
+    assert height_in_text(text) == (pytest.approx(metres) if metres is not None else None)
+
+
+@pytest.mark.parametrize("text, match", [
+    ("put it on the 2 m shelf", r"support 2 m high .*\[0.2, 1\] m"),
+    ("put it on the 10 cm ledge", r"support 0.1 m high"),
+    ("put it on the 50 cm shelf, no, the 70 cm shelf", r"2 support heights \(\"50 cm shelf\", \"70 cm shelf\"\)"),
+])
+def test_a_text_asking_for_an_impossible_or_a_second_height_is_refused(text, match):
+    from genhoi_core.stages.placing import TextHeightError, height_in_text
+    from genhoi_core.text.validation import TextError
+
+    with pytest.raises(TextHeightError, match=match) as info:
+        height_in_text(text)
+    assert isinstance(info.value, TextError)  # the ROS node answers INVALID_TEXT
+
+
+def test_an_explicit_height_wins_over_the_text_and_the_text_over_the_default():
+    from genhoi_core.pipeline import _support_height
+    from genhoi_core.stages.placing import support_height
+
+    assert support_height("put it on the 70 cm shelf", 0.5) == 0.5
+    assert support_height("put it on the 70 cm shelf", None, 0.3) == 0.7
+    assert support_height("put it on the shelf", None, 0.3) == 0.3
+    with pytest.raises(PlacingError):
+        support_height("put it on the shelf", 1.5)
+    # only a placing text's height is read: a lift "1.5 m up" is not refused as a shelf
+    assert _support_height("lift the box 1.5 m up and put it down", "lift_put_down", None, 0.4) == 0.4
+    assert _support_height("put the box on the 70 cm shelf", "place_at_height", None, 0.4) == 0.7

@@ -59,10 +59,11 @@ def add_parser(subparsers) -> None:
                         help="skip stage 3's contact-consistent finishing (the raw ContactDM output; for ablations)")
     parser.add_argument("--no-sim", action="store_true",
                         help="skip the MuJoCo check (then best-of-N cannot choose: one candidate, unchecked)")
-    parser.add_argument("--support-height", type=_support_height, default=_SUPPORT_HEIGHT_M, metavar="M",
+    parser.add_argument("--support-height", type=_support_height, default=None, metavar="M",
                         help="height in metres of the shelf or table that a text like \"put the box on the shelf\" "
                              f"places the object on (it is added to the scene under the object); "
-                             f"{_SUPPORT_HEIGHT_RANGE_M[0]:g}-{_SUPPORT_HEIGHT_RANGE_M[1]:g}, default {_SUPPORT_HEIGHT_M:g}")
+                             f"{_SUPPORT_HEIGHT_RANGE_M[0]:g}-{_SUPPORT_HEIGHT_RANGE_M[1]:g}; default: the height "
+                             f"the text writes out (\"the 70 cm shelf\"), else {_SUPPORT_HEIGHT_M:g}")
     parser.add_argument("--threads", type=_threads, default=None, metavar="N",
                         help="torch CPU threads (default: one per candidate generated, up to the CPU count; "
                              "a single 120-frame candidate is too small to split and runs faster on one)")

@@ -11,10 +11,13 @@ Lengths in metres, times in frames.
 
 from __future__ import annotations
 
+import re
+
 import numpy as np
 
 from genhoi_core.data import motion as M
 from genhoi_core.errors import GenHOIError
+from genhoi_core.text.validation import TextError
 
 DEFAULT_SUPPORT_HEIGHT_M = 0.4  # m; top of the support a "put it on the shelf" text sets the object on
 SUPPORT_HEIGHT_RANGE_M = (0.2, 1.0)  # m; the support heights accepted (the arms reach them from standing)
@@ -25,6 +28,64 @@ CLEARANCE = 0.05  # m; the carried object's lowest point stays this far over the
 
 class PlacingError(GenHOIError):
     """A support height outside SUPPORT_HEIGHT_RANGE_M."""
+
+
+class TextHeightError(PlacingError, TextError):
+    """A text that asks for a support height outside SUPPORT_HEIGHT_RANGE_M, or for two heights."""
+
+
+# A length written in a text, "70 cm", "0.7m", "2 ft", "28-inch": number, then unit.
+_LENGTH = (r"(?<![\w.])(\d+(?:\.\d+)?)[\s-]*(mm|millimet(?:er|re)s?|cm|centimet(?:er|re)s?|m|met(?:er|re)s?|"
+           r"inch(?:es)?|in|ft|foot|feet)(?![\w])")
+_METRES_PER_UNIT = {"mm": 0.001, "mi": 0.001, "cm": 0.01, "ce": 0.01, "m": 1.0, "me": 1.0, "in": 0.0254,
+                    "ft": 0.3048, "fo": 0.3048, "fe": 0.3048}  # by the unit's first two letters
+_SUPPORT_NOUN = (r"(?:shel(?:f|ves)|ledge|table(?:\s*top)?|counter(?:top)?|worktop|platform|cabinet|cupboard|"
+                 r"dresser|sideboard|desk|bench|stand|surface)")
+# Only a length that a support or a height word sits right beside is the support's height, so that
+# "put the 30 cm box on the shelf" or "the table 1 m ahead" keep the default: "the 70 cm shelf", "a 0.8 m
+# high table", "the shelf at 70 cm", "the counter, 90 cm high", "at a height of 0.7 m", "set it 60 cm up".
+_HEIGHT_PHRASES = tuple(re.compile(p, re.IGNORECASE) for p in (
+    _LENGTH + r"[\s-]*(?:(?:high|tall)[\s-]+)?" + _SUPPORT_NOUN + r"\b",
+    r"\b" + _SUPPORT_NOUN + r"\W+(?:(?:that|which)\s+is\s+)?" + _LENGTH + r"[\s-]+(?:high|tall)\b",
+    r"\b" + _SUPPORT_NOUN + r"\s+at\s+" + _LENGTH,
+    r"\b(?:height|high)\s+of\s+" + _LENGTH,
+    _LENGTH + r"\s+(?:up|high|off the (?:floor|ground)|above the (?:floor|ground))\b",
+))
+
+
+def height_in_text(text: str) -> float | None:
+    """The support height (m) a text writes out ("put the box on the 70 cm shelf": 0.7), or None.
+
+    Only a length beside a support noun or a height word counts (see _HEIGHT_PHRASES); a text
+    that gives two different such heights, or one outside SUPPORT_HEIGHT_RANGE_M, is a
+    TextHeightError, not a guess.
+    """
+    found = []
+    for pattern in _HEIGHT_PHRASES:
+        for match in pattern.finditer(text):
+            metres = float(match.group(1)) * _METRES_PER_UNIT[match.group(2).lower()[:2]]
+            found.append((match.start(1), round(metres, 4), match.group(0).strip()))
+    heights = sorted({metres for _, metres, _ in found})
+    if not heights:
+        return None
+    if len(heights) > 1:
+        said = ", ".join(f'"{phrase}"' for _, _, phrase in sorted(found))
+        raise TextHeightError(f"the text gives {len(heights)} support heights ({said}); give one")
+    low, high = SUPPORT_HEIGHT_RANGE_M
+    if not low <= heights[0] <= high:
+        raise TextHeightError(f"the text asks for a support {heights[0]:g} m high ({found[0][2]!r}); "
+                              f"heights in [{low:g}, {high:g}] m are supported")
+    return heights[0]
+
+
+def support_height(text: str, asked_m: float | None = None,
+                   default_m: float = DEFAULT_SUPPORT_HEIGHT_M) -> float:
+    """The height (m) of the support a placing text sets the object on: ``asked_m`` when given
+    (an explicit option wins), else the height the text writes out, else ``default_m``."""
+    if asked_m is not None:
+        return check_support_height(asked_m)
+    written = height_in_text(text)
+    return check_support_height(default_m if written is None else written)
 
 
 def check_support_height(height_m) -> float:
