@@ -40,12 +40,12 @@ def guidance_costs(features: torch.Tensor, object_points: torch.Tensor, config: 
     """Per-term costs (scalars, metres) for decoded (B, T, 217) features.
 
     ``object_points`` are (M, 3) canonical-mesh points (the FPS surface sample).
-    Both point terms are a min over the points, whose gradient flows through the
-    argmin alone, so the argmin is found without gradient and only the chosen point
-    enters the graph: the hand's nearest point (the hands taken into the object's
-    frame, ``R^T (h - t)``, where the rotation keeps distances) and the lowest point.
-    The values and gradients are those of the direct form (B*T*M points moved into
-    the world, every one in the graph), at a fraction of the cost.
+    The hand term is a min over the points, whose gradient flows through the argmin
+    alone: the nearest point is found without gradient, the hands taken into the
+    object's frame (``R^T (h - t)``; the rotation keeps distances), and only it enters
+    the graph. The floor term needs the points' heights only, not all three
+    coordinates. The values and gradients are those of the direct form (B*T*M points
+    moved into the world, every one in the graph), at a fraction of the cost.
     """
     batch, frames, _ = features.shape
     joints = features[..., rep.JOINTS].reshape(batch, frames, 24, 3)
@@ -59,9 +59,10 @@ def guidance_costs(features: torch.Tensor, object_points: torch.Tensor, config: 
     hand = (torch.relu(gap - config.hand_hinge_m) * in_contact).sum() / in_contact.sum().clamp_min(1.0)
     toes = joints[:, :, [skeleton.LEFT_FOOT, skeleton.RIGHT_FOOT], 2].min(-1).values
     foot = (toes - _TOE_STANDING_HEIGHT).abs().mean()
-    up = obj_rot[:, :, 2]  # (B, T, 3): a canonical point p is at height up . p + t_z
-    lowest = object_points[(up.detach() @ object_points.T).argmin(-1)]
-    floor = torch.relu(-((up * lowest).sum(-1) + obj_pos[..., 2])).mean()
+    # a canonical point p is at height R[2] . p + t_z; every point stays in the graph here, since amax
+    # shares the gradient among tied points (a flat bottom resting level) and an argmin would tilt it
+    heights = obj_rot[:, :, 2] @ object_points.T + obj_pos[..., 2:]
+    floor = torch.relu(-heights).amax(-1).mean()
     return {"hand": hand, "foot": foot, "floor": floor}
 
 
