@@ -50,3 +50,16 @@ def test_guidance_steps_reduce_the_costs():
     after = guidance_costs(guided, POINT.float(), cfg)
     assert after["hand"] < before["hand"] - 0.05 and after["floor"] < before["floor"]
     assert len(seen) == 1 and set(seen[0]) == {"hand", "foot", "floor"}
+
+
+def test_the_floor_gradient_does_not_tilt_a_level_flat_bottom():
+    """A level object whose flat bottom dips below the floor is pushed straight up: its lowest points
+    tie, and the gradient is shared among them, so no corner is lifted first (which would tilt it)."""
+    cfg = GuidanceConfig()
+    x = features(hand_gap_m=0.5, object_z=-0.01, contact=0.0)
+    square = torch.tensor([[sx, sy, 0.0] for sx in (-0.1, 0.1) for sy in (-0.1, 0.1)] + [[0.0, 0.0, 0.2]],
+                          dtype=torch.float64)
+    x.requires_grad_(True)
+    (grad,) = torch.autograd.grad(guidance_costs(x, square, cfg)["floor"], x)
+    assert grad[0, :, rep.OBJECT_POS][:, 2].lt(0).all()  # descent raises it
+    assert grad[0, :, rep.OBJECT_ROT6D].abs().max().item() < 1e-12
